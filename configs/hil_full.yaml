@@ -38,3 +38,7 @@ plant:
   clock: lockstep
   lockstep_timeout_s: 0.05
   sensor_delay_periods: 0
+  # real-time clock: the plant thread and the in-process controller thread on one CPU (the
+  # highest-numbered): they share the GIL, and a hand-off on one CPU wakes no other CPU
+  # (docs/full-vehicle.md, "Real time")
+  realtime_cpu: last

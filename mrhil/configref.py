@@ -78,6 +78,8 @@ NOTES = {
                         "(flat twin), reference (readable models)",
     "hil:plant.realtime_priority": "realtime clock: SCHED_FIFO priority of the plant thread and "
                                    "of an in-process controller thread, where granted",
+    "hil:plant.realtime_cpu": "realtime clock: the one CPU of the plant thread and of an "
+                              "in-process controller thread (they share the GIL)",
     "bus:data_bitrate_bps": "fd only (classic: leave it out): the data phase",
     "damper:law": "Eq. (4)-(5): a1 = m1 I + n1, a3 = m2 I + n2, and Table 1's means",
     "damper:law.m1": "a1 = m1 I + n1: the current's share of the tanh force amplitude",
@@ -98,6 +100,8 @@ ALLOWED = {
     "hil:controller.corners": "1 to 4 of FL, FR, RL, RR, each once",
     "hil:plant.corners": "1 to 4 of FL, FR, RL, RR, each once",
     "hil:plant.realtime_priority": ">= 1, <= 99, or null (the normal scheduler)",
+    "hil:plant.realtime_cpu": "a CPU number, last (the highest this process may use), or null "
+                              "(the kernel chooses)",
 }
 # Types and defaults of the keys read as raw values (the recorder sees no reader type).
 TYPES = {
@@ -108,6 +112,7 @@ TYPES = {
     "hil:can.channel": "string or integer",
     "hil:controller.corners": "list",
     "hil:plant.corners": "list",
+    "hil:plant.realtime_cpu": "integer or last",
     "hil:controller.mode_request_auth.key_file": "path",
     "hil:controller.mode_request_auth.freshness_file": "path",
     "hil:controller.mode_request_auth.sender_freshness_file": "path",

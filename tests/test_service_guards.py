@@ -315,3 +315,48 @@ def test_a_frame_with_a_bad_crc_is_not_judged_by_the_guard(hil):
     assert svc.guards[0].snapshot() == {"flagged": 0, "early": 0}
     assert not svc.slots[0].latched
     assert svc.receiver.channels[g.can_id].rejected_total == 1
+
+
+@pytest.mark.parametrize("delay_periods, verdict", [
+    (0.0, Verdict.OK),
+    (0.3, Verdict.OK),     # held up on the bus within the slack: keeps its slot, the next is used
+    (0.5, Verdict.OK),     # exactly slack_periods late: still its slot
+    (0.6, Verdict.EARLY),  # later than the slack: its arrival is its slot, the next comes early
+])
+def test_guard_a_delayed_genuine_frame_keeps_its_slot(delay_periods, verdict):
+    """Frames 0 and 1 on time, frame 2 held up ``delay_periods``, frame 3 on time (0.4-1.0
+    periods after frame 2): frame 3 is used while frame 2 was at most ``slack_periods`` late
+    (the slot of next_slot), and is not used (EARLY) when frame 2 came later than that."""
+    g = SecondSenderGuard(P2)
+    assert g.check(0, b"a", 0.0) is Verdict.OK
+    assert g.check(1, b"b", 1.0 * P2) is Verdict.OK
+    assert g.check(2, b"c", (2.0 + delay_periods) * P2) is Verdict.OK
+    assert g.ref is not None and g.ref.t_s == (2.0 + delay_periods) * P2
+    assert g.ref.slot_s == (2.0 if delay_periods <= 0.5 else 2.0 + delay_periods) * P2
+    assert g.check(3, b"d", 3.0 * P2) is verdict
+
+
+def test_guard_slot_never_lets_two_frames_through_one_slot():
+    """The slot is kept only for a frame that came in it or after it: a frame ahead of its
+    slot takes its arrival, so one an on-time frame follows 0.5 periods later is EARLY, and a
+    forger's frame 0.3 periods after a held-up genuine frame is EARLY too."""
+    g = SecondSenderGuard(P2)
+    assert g.check(0, b"a", 0.0) is Verdict.OK
+    assert g.check(1, b"b", 0.6 * P2) is Verdict.EARLY        # ahead of slot 1: its arrival
+    assert g.ref is not None and g.ref.slot_s == 0.6 * P2
+    assert g.check(2, b"c", 1.1 * P2) is Verdict.EARLY        # 0.5 after that slot
+    g = SecondSenderGuard(P2)
+    assert g.check(0, b"a", 0.0) is Verdict.OK
+    assert g.check(1, b"b", 1.4 * P2) is Verdict.OK          # held up 0.4: slot 1.0
+    assert g.check(2, b"x", 1.7 * P2) is Verdict.EARLY        # 0.7 after slot 1.0: not used
+
+
+def test_guard_slot_follows_the_schedule_across_a_skipped_period():
+    """The sender skipped period 2 (no frame, the counter not stepped) and sent the next frame
+    0.3 periods late: its slot is period 3 by time, so the frame on time at period 4 is used."""
+    g = SecondSenderGuard(P2)
+    assert g.check(0, b"a", 0.0) is Verdict.OK
+    assert g.check(1, b"b", 1.0 * P2) is Verdict.OK
+    assert g.check(2, b"c", 3.3 * P2) is Verdict.OK
+    assert g.ref is not None and g.ref.slot_s == 3.0 * P2
+    assert g.check(3, b"d", 4.0 * P2) is Verdict.OK

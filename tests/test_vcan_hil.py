@@ -55,6 +55,9 @@ def write_configs(tmp: Path, channel: str, timeout_periods: int,
     hil = hil.replace("plant:\n  mode: quarter-car", "plant:\n  realtime_priority: null\n"
                       "  mode: quarter-car")
     assert "realtime_priority: null" in hil
+    # and on the CPU the kernel chooses (the plant is its own process here)
+    hil = hil.replace("  realtime_cpu: last\n", "  realtime_cpu: null\n")
+    assert "realtime_cpu: null" in hil
     hil = hil.replace("bus: bus_fd.yaml", f"bus: {tmp / 'bus.yaml'}")
     hil = hil.replace("interface: virtual", "interface: socketcan")
     hil = hil.replace("channel: mrhil", f"channel: {channel}")

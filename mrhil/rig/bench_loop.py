@@ -37,6 +37,7 @@ from contextlib import contextmanager
 import numpy as np
 
 from mrhil.rig.loop import run_loop
+from mrhil.service import realtime as srt
 from mrhil.service.bus import CanPort, open_virtual_bus, private_channel
 from mrhil.service.config import make_codec
 from mrhil.service.core import ControllerService
@@ -152,14 +153,66 @@ def os_jitter(seconds: float = 3.0) -> dict:
     return {**pct(a), "over_1ms": int((a > 1000).sum())}
 
 
+def sleep_floor(hil, seconds: float) -> dict:
+    """The bare sleep loop on the plant thread's footing: absolute 1-period deadlines by
+    clock_nanosleep, SCHED_FIFO at ``plant.realtime_priority`` and ``plant.realtime_cpu``
+    where granted; ``late_periods``: periods it woke a whole period late or more."""
+    period_ns = round(hil.system.control.period_s * 1e9)
+    cpu = hil.plant.realtime_cpu
+    g = srt.setup(priority=hil.plant.realtime_priority, lock_memory=False,
+                 cpus=None if cpu is None else [cpu])
+    try:
+        late = np.empty(int(seconds * 1e9 / period_ns))
+        t0 = time.monotonic_ns() + period_ns
+        for k in range(len(late)):
+            srt.sleep_until(t0 + k * period_ns)
+            late[k] = time.monotonic_ns() - t0 - k * period_ns
+    finally:
+        srt.release(g)
+    return {"periods": len(late), "late_periods": int((late >= period_ns).sum()),
+            "late_us": pct(late / 1e3)}
+
+
+def miss_causes(plant, period_s: float) -> dict:
+    """Each missed period to one cause, in this order: ``plant_sent_late`` (the plant sent
+    the frames a quarter period or more after t_k: its own wake-up or work), ``held_up`` (its
+    wait for the answers came back 0.3 ms or more after the deadline: this process, or the
+    thread holding the GIL, did not run), else ``not_answered`` (the plant on time, the
+    answers not on the bus by the deadline)."""
+    out = {"plant_sent_late": 0, "held_up": 0, "not_answered": 0}
+    for _k, _n, sent_late_ns, back_late_ns in plant.misses:
+        if sent_late_ns >= period_s * 1e9 / 4:
+            out["plant_sent_late"] += 1
+        elif back_late_ns >= 300_000:
+            out["held_up"] += 1
+        else:
+            out["not_answered"] += 1
+    return out
+
+
 def run_realtime(hil, strategy, duration_s) -> dict:
+    """The real-time loop, with the bare sleep loop for half its duration just before and
+    just after it (the same run's floor, on the plant thread's footing)."""
     jitter = os_jitter()
+    floor = [sleep_floor(hil, duration_s / 2)]
     run, (lat, unanswered), gcw, wall = _timed_run(hil, strategy, duration_s, "realtime")
+    floor.append(sleep_floor(hil, duration_s / 2))
     plant, st = run.plant, run.controller
     lat_a = np.asarray(lat)
+    floor_late = sum(f["late_periods"] for f in floor)
+    floor_n = sum(f["periods"] for f in floor)
+    lost = plant.deadline_misses + plant.skipped_periods
     return {"duration_s": duration_s, "steps": plant.n_steps, "wall_s": round(wall, 3),
             "os_wakeup_late_us": jitter,
+            "sleep_floor_same_run": {"before": floor[0], "after": floor[1],
+                                     "late_periods": floor_late, "periods": floor_n},
+            "lost_periods": lost,
+            "lost_ratio_to_floor": round((lost / max(plant.n_steps, 1))
+                                         / max(floor_late / max(floor_n, 1), 1e-9), 2)
+            if floor_late else None,
             "deadline_misses": plant.deadline_misses,
+            "miss_causes": miss_causes(plant, hil.system.control.period_s),
+            "guard_early": {c: g.get("early", 0) for c, g in st.get("guards", {}).items()},
             "skipped_periods": plant.skipped_periods,
             "late_commands_over_1ms": int((lat_a > 1000.0).sum()),
             "latency_us": pct(lat), "plant_roundtrip_us": pct(plant.latency_us),
@@ -275,6 +328,12 @@ def run_bench_loop(hil, config: str, strategy: str = "fsmc", duration_s: float =
         "p99_latency_under_300us_lockstep": res["lockstep"]["latency_us"]["p99"] < 300,
         "p99_latency_under_300us_thread": None if rt is None else rt["latency_us"]["p99"] < 300,
         "zero_deadline_misses_1khz": None if rt is None else rt["deadline_misses"] == 0,
+        # issue 15: no more periods lost (missed or skipped) than the bare sleep loop's late
+        # periods in the same run, per period
+        "lost_periods_within_sleep_floor": None if rt is None else
+        rt["lost_periods"] / max(rt["steps"], 1)
+        <= rt["sleep_floor_same_run"]["late_periods"]
+        / max(rt["sleep_floor_same_run"]["periods"], 1),
     }
     res["note"] = note(res)
     return res

@@ -91,7 +91,8 @@ def attribute_misses(sensor_rows: list, commands: list, player: list, service: l
     * ``transport_in``: the service never received it (no receive record in its process);
     * ``player_spacing``: the service received it less than ``early_periods`` (the
       second-sender guard's 3/4, service/guards.py) after that corner's previous frame and, by
-      design, did not use it: the player's previous frame was late (the rig's timing);
+      design, did not use it: the player's previous frame was more than half a period late
+      (the guard keeps the slot of a frame up to half a period late: the rig's timing);
     * ``service_no_command``: the service received it and sent no command for it otherwise;
     * ``service`` / ``transport``: the command came: the service's own receive-to-send time
       (the frame's kernel receive stamp at its socket to the return of its send) against the

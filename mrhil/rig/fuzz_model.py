@@ -207,31 +207,32 @@ class AuthModel:
 class GuardModel:
     """Second-sender rules (docs/fault-matrix.md): k periods since the reference, counter step
     d: a frame fits when d != 0 and d - 1 <= k + 0.5 (within 7 periods); a token bucket of 5
-    frames, one per period; a fitting frame < 3/4 period after the last is not used."""
+    frames, one per period; a fitting frame < 3/4 period after the last one's slot (the last
+    slot + whole periods if it came then or <= 1/2 period later, else its arrival) is unused."""
 
     def __init__(self, period_s: float):
-        self.period_s = period_s
-        self.ref: int | None = None
-        self.ref_s, self.ref_data = 0.0, b""
+        self.period_s, self.ref = period_s, None
+        self.ref_s, self.ref_data, self.slot_s = 0.0, b"", 0.0
         self.tokens, self.tokens_s = 5.0, None
 
     def verdict(self, counter: int, data: bytes, now_s: float) -> str:
         if self.tokens_s is not None:
             self.tokens = min(5.0, self.tokens + (now_s - self.tokens_s) / self.period_s)
-        self.tokens_s = now_s
-        if self.ref is not None:
-            k = (now_s - self.ref_s) / self.period_s
-            if k < 7.0:
-                d = (counter - self.ref) % 16
-                if d == 0:
-                    return "duplicate" if data == self.ref_data else "repeat"
-                if d - 1 > k + 0.5:
-                    return "regression" if d > 8 else "jump"
+        self.tokens_s, slot = now_s, now_s
+        if self.ref is not None and (now_s - self.ref_s) / self.period_s < 7.0:
+            k, d = (now_s - self.ref_s) / self.period_s, (counter - self.ref) % 16
+            whole = (now_s - self.slot_s) // self.period_s
+            if d == 0:
+                return "duplicate" if data == self.ref_data else "repeat"
+            if d - 1 > k + 0.5:
+                return "regression" if d > 8 else "jump"
+            if whole >= 1 and now_s - self.slot_s - whole * self.period_s <= 0.5 * self.period_s:
+                slot = self.slot_s + whole * self.period_s
         if self.tokens < 1.0:
             return "rate"
         self.tokens -= 1.0
-        early = self.ref is not None and now_s - self.ref_s < 0.75 * self.period_s
-        self.ref, self.ref_s, self.ref_data = counter, now_s, data
+        early = self.ref is not None and now_s - self.slot_s < 0.75 * self.period_s
+        self.ref, self.ref_s, self.ref_data, self.slot_s = counter, now_s, data, slot
         return "early" if early else "ok"
 
 

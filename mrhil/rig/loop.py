@@ -99,9 +99,11 @@ class _InProcess:
                             can_log_path=self.log_path if not self.apps else None)
         app.port.log_channel = self.hil.can.channel      # not the private channel's name
         prio = self.hil.plant.realtime_priority      # on the plant thread's real-time footing
-        if prio is not None:
-            app.realtime_options = RealtimeOptions(scheduling=True, priority=prio,
-                                                   lock_memory=False)
+        cpu = self.hil.plant.realtime_cpu
+        if prio is not None or cpu is not None:
+            app.realtime_options = RealtimeOptions(
+                scheduling=prio is not None, priority=prio or 50, lock_memory=False,
+                cpus=None if cpu is None else (cpu,))
         self.apps.append(app)
         return app
 

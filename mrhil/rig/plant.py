@@ -7,10 +7,11 @@ accepted current command of each corner. Two clocks:
 
 - lockstep: send frame k, wait for the commands answering k (their echo counter) or a timeout,
   then advance: deterministic and as fast as the loop allows;
-- realtime: one step per wall-clock period; a command that answers frame k after the next
-  period has started is a deadline miss (the plant goes on with the last command it had); a
-  period the plant itself starts too late to send in (the machine held it up) is skipped:
-  the physics advances on the last command, no frame is sent (``skipped_periods``).
+- realtime (mrhil/rig/plant_clock.py): one step per wall-clock period; a command that
+  answers frame k and is on the bus only after the next period has started is a deadline
+  miss (the plant goes on with the last command it had); a period the plant itself starts
+  too late to send in (the machine held it up) is skipped: the physics advances on the last
+  command, no frame is sent (``skipped_periods``).
 
 The physics step and the sensor node run on ``plant.engine`` (HIL file; ``engine`` argument):
 ``reference`` the readable models (``QuarterCar.step``, ``SensorModel``, the DBC codec);
@@ -31,6 +32,7 @@ from mrhil.config import SystemConfig
 from mrhil.control.types import SensorSample
 from mrhil.models.quarter_car import PlantOutputs
 from mrhil.models.sensors import SensorModel, quantise
+from mrhil.rig import plant_clock
 from mrhil.rig.lean_node import LeanSensor
 from mrhil.rig.nodes import DamperNode, NodeCrypto, NodeLimits
 from mrhil.service import realtime as rt
@@ -141,6 +143,7 @@ class PlantSim:
         self.sent_at: dict[int, float] = {}
         self.latency_us: list[float] = []
         self.deadline_misses = 0
+        self.misses: list[tuple[int, int, int, int]] = []   # realtime: plant_clock.note_miss
         self.skipped_periods = 0       # realtime: periods this plant itself was too late to send
         self.lockstep_timeouts = 0
         self.commands_rejected = 0
@@ -198,15 +201,20 @@ class PlantSim:
             self.nodes[c].off = True
 
     # -- one step, in parts -------------------------------------------------------------
-    def send_sensors(self, k: int) -> None:
-        # first take what is already waiting (late answers, status frames, commands queued
+    def send_sensors(self, k: int, drain: bool = True) -> None:
+        # ``drain``: first take what is already waiting (late answers, status frames, commands queued
         # before this plant started): they answer earlier frames. Without this a backlog of 16
         # or more frames would make a stale command echo frame k's counter (it wraps at 16)
         # and be taken for its answer, so the plant would run on commands 16 periods old.
         self._k = k
-        self._drain()
-        now = time.perf_counter()
+        if drain:
+            self._drain()
+        self.transmit(self.prepare_sensors(k))
+
+    def prepare_sensors(self, k: int) -> list:
+        """Sample k of every corner, encoded and signed (the frames of :meth:`transmit`)."""
         lean = self.lean_sensors
+        out = []
         for c, cp in self.corners.items():
             if lean:
                 o = cp.out                         # the fast step's row
@@ -214,9 +222,14 @@ class PlantSim:
             else:
                 frame = self.sender.encode(cp.sample())
             frame = self.crypto.sign(frame) if self.crypto else frame      # the sensor node signs
-            self.sent_counter[c] = frame.counter
+            out.append((c, frame.counter, [frame] if self.mutate is None else self.mutate(k, frame)))
+        return out
+
+    def transmit(self, prepared: list) -> None:
+        now = time.perf_counter()
+        for c, counter, frames in prepared:
+            self.sent_counter[c] = counter
             self.sent_at[c] = now
-            frames = [frame] if self.mutate is None else self.mutate(k, frame)
             for f in frames:
                 if self.port.send(f):
                     self.frames_sent += 1
@@ -227,15 +240,19 @@ class PlantSim:
             self._on_frame(msg, None)
             msg = self.port.recv(0.0)
 
-    def _on_frame(self, msg, waiting: set | None) -> None:
+    def _on_frame(self, msg, waiting: set | None, arrival_s: float | None = None) -> None:
         """Apply one received frame: the latest command of its corner; an answer to the frame
-        just sent (its echo counter) is taken off ``waiting``."""
+        just sent (its echo counter) is taken off ``waiting``. ``arrival_s``: when it reached
+        this host on ``time.perf_counter`` (None: now), on the wall clock only."""
         hit = None if msg.is_extended_id else self._node_by_id.get(msg.arbitration_id)
         if hit is None:
             return                      # not a command of this plant's corners
         c, node = hit
-        decoded = node.feed(msg.data, time.perf_counter() if self.wall_clock
-                            else (self._k + 0.25) * self.dt)
+        if self.wall_clock:
+            t_s = arrival_s if arrival_s is not None else time.perf_counter()
+        else:
+            t_s = (self._k + 0.25) * self.dt
+        decoded = node.feed(msg.data, t_s)
         cp = self.corners[c]
         cp.command_a = node.current_a   # clamped to the node's I_max, or its fail-safe
         if decoded is None:
@@ -244,7 +261,8 @@ class PlantSim:
         cmd: CurrentCommand = decoded.message
         if waiting is not None and cmd.corner in waiting and \
                 cmd.echo_counter == self.sent_counter.get(cmd.corner):
-            self.latency_us.append((time.perf_counter() - self.sent_at[cmd.corner]) * 1e6)
+            got_s = arrival_s if arrival_s is not None else time.perf_counter()
+            self.latency_us.append((got_s - self.sent_at[cmd.corner]) * 1e6)
             waiting.discard(cmd.corner)
 
     def take_commands(self, timeout_s: float, k: int) -> bool:
@@ -315,49 +333,19 @@ class PlantSim:
             self.advance(k)
 
     def run_realtime(self) -> None:
-        """The wall-clock driver. Each period starts on an absolute deadline
-        (``mrhil.service.realtime.sleep_until``: clock_nanosleep, no spinning, so a controller
-        thread in this process never waits for this thread's GIL while it waits), with timer
-        slack 1 ns and SCHED_FIFO at ``plant.realtime_priority`` where the kernel grants it
-        (the scheduler class is released after the run; ``loop_stats()["realtime"]``)."""
+        """The wall-clock driver (mrhil/rig/plant_clock.py: answers judged by their time on
+        the bus), with timer slack 1 ns and SCHED_FIFO at ``plant.realtime_priority`` where
+        the kernel grants it (the scheduler class is released after the run;
+        ``loop_stats()["realtime"]``)."""
         self.wall_clock = True
-        g = rt.setup(priority=self.hil.plant.realtime_priority, lock_memory=False)
+        cpu = self.hil.plant.realtime_cpu
+        g = rt.setup(priority=self.hil.plant.realtime_priority, lock_memory=False,
+                     cpus=None if cpu is None else [cpu])
         self.realtime_granted = g.as_dict()
         try:
-            self._run_realtime()
+            plant_clock.run(self)
         finally:
             rt.release(g)
-
-    def _run_realtime(self) -> None:
-        period = round(self.dt * 1e9)
-        mono = time.monotonic_ns
-        t0 = mono()
-        k = 0
-        shown = -100
-        while k < self.n_steps:
-            if self.progress is not None and k - shown >= 100:
-                self.progress(k, self.n_steps)
-                shown = k
-            t_k = t0 + k * period
-            rt.sleep_until(t_k)
-            late = mono() - t_k
-            if late >= period:
-                # this thread was held up past whole periods (the machine, not the controller):
-                # the sensor node missed those samples; the physics keeps real time on the last
-                # command. Sending them now, back to back, would flood the controller and never
-                # catch up.
-                n = min(late // period, self.n_steps - k)
-                for j in range(n):
-                    self.advance(k + j)
-                self.skipped_periods += n
-                k += n
-                continue
-            self.send_sensors(k)
-            on_time = self.take_commands(max(0.0, (t_k + period - mono()) / 1e9), k)
-            if not on_time:
-                self.deadline_misses += 1
-            self.advance(k)
-            k += 1
 
     def records(self) -> dict[int, RunRecord]:
         info = {"estimator": self.system.control.estimator.kind, "dt_s": self.dt,

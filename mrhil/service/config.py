@@ -17,6 +17,7 @@ Parsed with the same typed, validated reader as every other config (``mrhil.yaml
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -132,6 +133,10 @@ class PlantConfig:
     sensor_delay_periods: int = 0
     engine: str = "auto"          # one of PLANT_ENGINES (mrhil/sim/plant_step.py)
     realtime_priority: int | None = 50   # realtime clock: SCHED_FIFO priority (None: normal)
+    # realtime clock: the one CPU of the plant thread and an in-process controller thread
+    # (they share the GIL, so they never run at once; a hand-off on one CPU wakes no other
+    # CPU; None: the kernel chooses; ``last`` in the file: the highest-numbered CPU)
+    realtime_cpu: int | None = None
 
 
 @dataclass(frozen=True)
@@ -168,6 +173,20 @@ def _opt_priority(sec: Section, key: str, default: int) -> int | None:
         sec.raw(key, None)
         return None
     return sec.integer(key, default, ge=1, le=99)
+
+
+def _opt_cpu(sec: Section, key: str) -> int | None:
+    """A CPU number (>= 0), ``last`` (the highest-numbered CPU this process may run on, when
+    the file is read), or null (the kernel chooses). A CPU the process may not use is refused
+    at run time, in the loop's ``realtime.refused``."""
+    v = sec.raw(key, None)
+    if v is None:
+        return None
+    if v == "last":
+        return max(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None
+    if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+        raise sec.fail(key, v, "expected a CPU number (0, 1, ...), last or null")
+    return v
 
 
 def _opt_int(sec: Section, key: str) -> int | None:
@@ -287,6 +306,7 @@ def load_hil(path: str | Path) -> HilConfig:
         sensor_delay_periods=p.integer("sensor_delay_periods", 0, ge=0, le=100),
         engine=p.choice("engine", PLANT_ENGINES, "auto"),
         realtime_priority=_opt_priority(p, "realtime_priority", 50),
+        realtime_cpu=_opt_cpu(p, "realtime_cpu"),
     )
     p.done()
     vf = _opt_path(top, "vehicle_full", base)

@@ -17,11 +17,16 @@ that fitted, in time:
   resynchronisation attempt) and a *repeat* with other data are faults. The check looks back
   ``horizon_periods`` (7: a 4-bit counter is unambiguous up to 7 periods either way); after a
   longer gap (a timeout, a node reboot) the next frame is the new reference.
-* **one per period**: a consistent frame less than ``early_periods`` (3/4) after the last one
-  is the new reference but is not used (not a fault: two genuine frames can come close
-  together); so one frame is used, and answered, per corner per period. The serving loop
-  gives each frame its receive time (``service/realtime.py`` ``ArrivalClock``), so a backlog
-  after a stall of the loop keeps the frames' spacing.
+* **one per period**: a consistent frame less than ``early_periods`` (3/4) after the last
+  one's *slot* is the new reference but is not used (not a fault: two genuine frames can come
+  close together); so one frame is used, and answered, per corner per period. The slot is
+  when the sender's timer fired, as far as the receiver can tell (:func:`next_slot`): the
+  last slot plus whole periods when the frame came then or at most ``slack_periods`` later,
+  else its arrival. A genuine frame held up on the bus (arbitration behind other frames, a
+  busy sender: up to half a period) so keeps its slot, and the next frame, on time, is used;
+  measured from the delayed frame's arrival it would come "early" and go unanswered.
+  The serving loop gives each frame its receive time (``service/realtime.py``
+  ``ArrivalClock``), so a backlog after a stall of the loop keeps the frames' spacing.
 * **rate**: a token bucket of ``burst_periods`` frames, one token per period: more consistent
   frames than periods (a flooding forger whose own sequence became the reference) is a fault.
 
@@ -63,10 +68,26 @@ class Verdict(str, Enum):
 
 
 class RefFrame(NamedTuple):
-    """The last consistent frame (the hot path, service/hotpath.py, writes it too)."""
+    """The last consistent frame (the hot path, service/hotpath.py, writes it too): its
+    counter, arrival, data and slot (:func:`next_slot`)."""
     counter: int
     t_s: float
     data: bytes
+    slot_s: float
+
+
+def next_slot(ref: RefFrame | None, now_s: float, period_s: float,
+              slack_periods: float) -> float:
+    """The slot of a consistent frame that arrived at ``now_s``: a whole number (one or more)
+    of periods after ``ref``'s slot if the frame came then or at most ``slack_periods``
+    later (on schedule, held up); otherwise (early, later, no reference within the horizon:
+    ``ref`` None) its arrival. By time, not by the counter step: a sender that skipped a
+    period keeps its schedule."""
+    if ref is None:
+        return now_s
+    j = int((now_s - ref.slot_s) / period_s)
+    due_s = ref.slot_s + j * period_s
+    return due_s if j >= 1 and now_s - due_s <= slack_periods * period_s else now_s
 
 
 @dataclass(frozen=True)
@@ -113,6 +134,7 @@ class SecondSenderGuard:
         cfg = self.cfg
         self._refill(now_s)
         ref = self.ref
+        d = 0                  # the counter step from a reference within the horizon
         if ref is not None:
             k = (now_s - ref.t_s) / self.period_s
             if k < cfg.horizon_periods:
@@ -124,8 +146,9 @@ class SecondSenderGuard:
         if self.tokens < 1.0:
             return Verdict.RATE
         self.tokens -= 1.0
-        early = ref is not None and now_s - ref.t_s < cfg.early_periods * self.period_s
-        self.ref = RefFrame(counter, now_s, bytes(data))
+        early = ref is not None and now_s - ref.slot_s < cfg.early_periods * self.period_s
+        slot = next_slot(ref if d else None, now_s, self.period_s, cfg.slack_periods)
+        self.ref = RefFrame(counter, now_s, bytes(data), slot)
         return Verdict.EARLY if early else Verdict.OK
 
     def snapshot(self) -> dict:

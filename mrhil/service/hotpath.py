@@ -40,7 +40,7 @@ from mrhil.service.codes import FaultCode
 from mrhil.service.config import CORNERS
 from mrhil.service.consistency_fast import EstimatorTraits, check_and_watch
 from mrhil.service.frameauth import ServiceFrameAuth
-from mrhil.service.guards import RefFrame
+from mrhil.service.guards import RefFrame, next_slot
 from mrhil.wire.codec import Frame
 from mrhil.wire.e2e_p02 import MAX_DELTA_COUNTER_LIMIT, P02Status, PStatus, SMState
 from mrhil.wire.fastcodec import FastCodec
@@ -161,12 +161,13 @@ class HotPath:
         tokens = g.tokens if g.tokens_s is None else min(
             gc.burst_periods, g.tokens + (now_s - g.tokens_s) / period)
         ref = g.ref
+        d = 0
         if ref is not None:
             if (now_s - ref.t_s) / period < gc.horizon_periods:
                 d = (counter - ref.counter) % 16
                 if d == 0 or d - 1 > (now_s - ref.t_s) / period + gc.slack_periods:
                     return None
-            if now_s - ref.t_s < gc.early_periods * period:
+            if now_s - ref.slot_s < gc.early_periods * period:
                 return None
         if tokens < 1.0:
             return None
@@ -224,7 +225,8 @@ class HotPath:
         ch.last_good_s = now_s
         g.tokens = tokens - 1.0
         g.tokens_s = now_s
-        g.ref = RefFrame(counter, now_s, data)
+        g.ref = RefFrame(counter, now_s, data,
+                         next_slot(ref if d else None, now_s, period, gc.slack_periods))
         slot.last_counter = counter
         slot.last_data = data
         if same0:

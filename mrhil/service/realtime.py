@@ -58,6 +58,7 @@ class Granted:
     mlockall: bool = False
     cpus: list[int] | None = None
     refused: dict[str, str] = field(default_factory=dict)
+    cpus_before: list[int] | None = None     # the affinity before ``cpus`` (release: back)
 
     @property
     def wire_bits(self) -> int:
@@ -87,7 +88,9 @@ def setup(priority: int | None = 50, cpus: list[int] | None = None,
             g.refused["timer_slack"] = os.strerror(ctypes.get_errno())
     if cpus:
         try:
+            before = sorted(os.sched_getaffinity(0))
             os.sched_setaffinity(0, cpus)
+            g.cpus_before = before
             g.cpus = sorted(os.sched_getaffinity(0))
         except (OSError, ValueError) as exc:
             g.refused["affinity"] = str(exc)
@@ -107,7 +110,12 @@ def setup(priority: int | None = 50, cpus: list[int] | None = None,
 
 def release(g: Granted) -> None:
     """Undo what :func:`setup` got that would outlive a loop run in a thread of a bigger
-    process (the rig, the tests): the scheduler class and the memory lock."""
+    process (the rig, the tests): the scheduler class, the memory lock and the CPU affinity."""
+    if g.cpus_before is not None:
+        try:
+            os.sched_setaffinity(0, g.cpus_before)
+        except (OSError, ValueError):
+            pass
     if g.sched_fifo_priority is not None:
         try:
             os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
@@ -226,7 +234,6 @@ def serve_loop(app: Any, duration_s: float | None, opts: RealtimeOptions | None 
     svc = app.service
     svc.realtime_bits = g.wire_bits      # reported in every ControllerStats frame
     period_ns = round(app.hil.system.control.period_s * 1e9)
-    half_period_ns = period_ns // 2
     mono = time.monotonic_ns
     recv = app.port.recv
     on_message = app._on_message
@@ -250,11 +257,12 @@ def serve_loop(app: Any, duration_s: float | None, opts: RealtimeOptions | None 
             if now >= next_ns:
                 if len(late_us) < 200_000:
                     late_us.append((now - next_ns) / 1e3)
-                if now - next_ns >= half_period_ns:
-                    # woken late (this thread was held up): the frames that arrived meanwhile
-                    # first, so the watchdog does not take this loop's stall for the sensors'
-                    handle_waiting(recv(0.0))
-                    now = mono()
+                # the frames that arrived before the tick first, at their receive stamps: so
+                # the watchdog does not take this loop's stall for the sensors', and a frame
+                # is not handled after the tick at the tick's time (the arrival clock never
+                # goes back), which would make the next frame look early to the guard
+                handle_waiting(recv(0.0))
+                now = mono()
                 now_s = now / 1e9
                 clock.last_s = now_s
                 app._send(svc.tick(now_s), now_s)

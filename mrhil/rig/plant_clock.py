@@ -1,0 +1,142 @@
+"""The plant's wall-clock driver (``PlantSim.run_realtime``): one step per control period.
+
+A period k starts on its absolute deadline t_k (``mrhil.service.realtime.sleep_until``:
+clock_nanosleep, no spinning, so a controller thread in this process never waits for this
+thread's GIL while it waits). At t_k the plant sends sample k's sensor frames, encoded at the
+end of the period before (a sensor node sends on its timer; encoding them after waking would
+put the plant's own work between t_k and the frame). Then it receives until every corner's
+answer to frame k (its echo counter) is in, advances the physics k -> k+1 on each corner's
+latest command (the damper node's rule) and encodes sample k+1; or the deadline t_{k+1} comes.
+
+An answer counts if it was **on the bus before t_{k+1}**: its receive time stamp
+(python-can's ``Message.timestamp``: the kernel's on SocketCAN, the send time on the virtual
+bus; what a bus analyser shows), not the time this thread got to it. So at t_{k+1}, before
+the next frame, the frames that waited are taken too (a thread that woke late for them still
+judges them by their stamps); a corner still without an answer is a deadline miss of period k
+(``deadline_misses`` counts periods), and a frame stamped after the deadline is held for the
+next period, so the physics never uses a command that came late. A period the plant itself
+woke a whole period late or more (the machine held it up) is skipped: the physics advances on
+the last command, no frame is sent (``skipped_periods``).
+"""
+
+from __future__ import annotations
+
+import time
+
+from mrhil.service import realtime as rt
+
+# a receive stamp further from now than this (or missing) is not trusted: the receive time
+MAX_STAMP_AGE_S = 1.0
+
+class Arrivals:
+    """Received frames with their arrival on ``time.perf_counter`` (the plant's clock), one
+    frame of look-ahead: :meth:`take` returns the next frame that arrived by a deadline."""
+
+    def __init__(self, port):
+        self.port = port
+        self.held = None           # (msg, arrival_s): received, but after the last deadline
+        self.last_s = 0.0          # arrivals never go back (stamps of several senders)
+
+    def arrival_s(self, msg) -> float:
+        now = time.perf_counter()
+        if msg.timestamp:
+            age_s = time.time() - msg.timestamp
+            if 0.0 <= age_s <= MAX_STAMP_AGE_S:
+                now -= age_s
+        self.last_s = max(now, self.last_s)
+        return self.last_s
+
+    def take(self, deadline_s: float, block: bool):
+        """The next (msg, arrival_s) that arrived by ``deadline_s`` (``time.perf_counter``),
+        else None; ``block``: wait for it until the deadline."""
+        while self.held is None:
+            wait_s = deadline_s - time.perf_counter() if block else 0.0
+            msg = self.port.recv(max(0.0, wait_s))
+            if msg is not None:
+                self.held = (msg, self.arrival_s(msg))
+            elif wait_s <= 0.0:
+                return None
+        if self.held[1] > deadline_s:
+            return None
+        got, self.held = self.held, None
+        return got
+
+
+def collect(plant, arrivals: Arrivals, waiting: set, deadline_s: float, block: bool) -> None:
+    """Frames that arrived by ``deadline_s`` to the plant until ``waiting`` (the corners whose
+    answer to the last frame is due) is empty; ``block``: waiting for them until then."""
+    while waiting:
+        got = arrivals.take(deadline_s, block)
+        if got is None:
+            return
+        plant._on_frame(got[0], waiting, got[1])
+
+
+def run(plant) -> None:
+    """The driver (see the module docstring)."""
+    period = round(plant.dt * 1e9)
+    mono = time.monotonic_ns
+    to_perf = time.perf_counter() - time.monotonic()       # both CLOCK_MONOTONIC on Linux
+    arrivals = Arrivals(plant.port)
+    n_steps = plant.n_steps
+    t0 = mono()
+    k = 0
+    shown = -100
+    waiting: set | None = None      # the last frame's answers still due (None: advanced)
+    prepared = None                 # sample k, encoded
+    sent_late = back_late = 0
+    while k < n_steps:
+        if plant.progress is not None and k - shown >= 100:
+            plant.progress(k, n_steps)
+            shown = k
+        t_k = t0 + k * period
+        rt.sleep_until(t_k)
+        late = mono() - t_k
+        if waiting is not None:             # frame k-1's deadline was t_k
+            collect(plant, arrivals, waiting, t_k / 1e9 + to_perf, block=False)
+            if waiting:
+                plant.deadline_misses += 1
+                note_miss(plant, k - 1, len(waiting), sent_late, back_late)
+            plant.advance(k - 1)
+            waiting = prepared = None
+        if late >= period:
+            # this thread was held up past whole periods (the machine, not the controller):
+            # the sensor node missed those samples; the physics keeps real time on the last
+            # command. Sending them now, back to back, would flood the controller and never
+            # catch up.
+            n = min(late // period, n_steps - k)
+            for j in range(n):
+                plant.advance(k + j)
+            plant.skipped_periods += n
+            k += n
+            prepared = None
+            continue
+        plant._k = k
+        plant.transmit(prepared if prepared is not None else plant.prepare_sensors(k))
+        sent_late = mono() - t_k
+        waiting = set(plant.corners)
+        collect(plant, arrivals, waiting, (t_k + period) / 1e9 + to_perf, block=True)
+        back_late = mono() - t_k - period       # > 0: the wait came back after the deadline
+        if not waiting:
+            plant.advance(k)
+            waiting = None
+            prepared = plant.prepare_sensors(k + 1) if k + 1 < n_steps else None
+        k += 1
+    if waiting is not None:                 # the last frame, not answered in time
+        rt.sleep_until(t0 + k * period)
+        collect(plant, arrivals, waiting, (t0 + k * period) / 1e9 + to_perf, block=False)
+        if waiting:
+            plant.deadline_misses += 1
+            note_miss(plant, k - 1, len(waiting), sent_late, back_late)
+        plant.advance(k - 1)
+
+
+MAX_MISSES_NOTED = 100_000
+
+
+def note_miss(plant, k: int, unanswered: int, sent_late_ns: int, back_late_ns: int) -> None:
+    """One missed period in ``plant.misses``: (period, corners unanswered, how late after t_k
+    the frames were sent, how late after the deadline the wait for the answers came back; ns).
+    mrhil/rig/bench_loop.py attributes them (``miss_causes``)."""
+    if len(plant.misses) < MAX_MISSES_NOTED:
+        plant.misses.append((k, unanswered, sent_late_ns, back_late_ns))
