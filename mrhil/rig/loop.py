@@ -31,6 +31,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 from mrhil.models.road import road_profile
+from mrhil.rig import plant_clock
 from mrhil.rig.faults import (
     EventLog,
     FaultInjector,
@@ -47,6 +48,9 @@ from mrhil.service.bus import CanPort, open_bus, open_virtual_bus, private_chann
 from mrhil.service.config import HilConfig, make_codec
 from mrhil.service.realtime import RealtimeOptions
 from mrhil.sim.campaign import Scenario
+
+# the GIL switch interval of a real-time run with the controller in a thread (plant_clock)
+REALTIME_SWITCH_INTERVAL_S = 1e-4
 
 
 def scenario_roads(hil: HilConfig, sc: Scenario) -> dict:
@@ -301,22 +305,27 @@ def run_loop(hil: HilConfig, sc: Scenario, *, clock: str = "lockstep", controlle
         inj.bind(plant)
         inj.on_controller_stop = ctl.stop
         inj.on_controller_start = lambda: ctl.start(realtime)
-    try:
-        ctl.start(realtime)
-        if in_process:
-            if realtime:
-                time.sleep(0.05)
-        elif controller != "external":
-            ctl.wait_on_bus(port.port if inj else port, startup_timeout_s)
-        with (around(None if in_process else ctl.pid) if around else nullcontext()):
-            if realtime:
-                plant.run_realtime()
-            else:
-                plant.run_lockstep(pump=ctl.pump if in_process else None,
-                                   expect_controller=controller == "external")
-    finally:
-        controller = ctl.finish()
-        plant.port.close()
+    # on the wall clock with the controller in a thread: the GIL changes hands within 0.1 ms
+    # (Python's 5 ms default would hold a thread whose deadline came behind the other's work)
+    gil = plant_clock.switch_interval(REALTIME_SWITCH_INTERVAL_S if realtime and in_process
+                                      else None)
+    with gil:
+        try:
+            ctl.start(realtime)
+            if in_process:
+                if realtime:
+                    time.sleep(0.05)
+            elif controller != "external":
+                ctl.wait_on_bus(port.port if inj else port, startup_timeout_s)
+            with (around(None if in_process else ctl.pid) if around else nullcontext()):
+                if realtime:
+                    plant.run_realtime()
+                else:
+                    plant.run_lockstep(pump=ctl.pump if in_process else None,
+                                       expect_controller=controller == "external")
+        finally:
+            controller = ctl.finish()
+            plant.port.close()
     loop = plant.loop_stats()
     ev = getattr(events, "events", []) if in_process else ctl.events
     fault_list: list[dict] = []

@@ -21,7 +21,10 @@ the last command, no frame is sent (``skipped_periods``).
 
 from __future__ import annotations
 
+import sys
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 from mrhil.service import realtime as rt
 
@@ -111,6 +114,16 @@ def run(plant) -> None:
             k += n
             prepared = None
             continue
+        if mono() - t_k >= period // 2:
+            # half a period late by now (the wake, or the last period's work after a miss):
+            # a sensor node on its own timer would have sent at t_k; sent now, the frame would
+            # put the next one less than 3/4 period after it, which the service does not use,
+            # and the one after that too (a cascade of misses from one stall). Skipped instead.
+            plant.advance(k)
+            plant.skipped_periods += 1
+            k += 1
+            prepared = None
+            continue
         plant._k = k
         plant.transmit(prepared if prepared is not None else plant.prepare_sensors(k))
         sent_late = mono() - t_k
@@ -140,3 +153,18 @@ def note_miss(plant, k: int, unanswered: int, sent_late_ns: int, back_late_ns: i
     mrhil/rig/bench_loop.py attributes them (``miss_causes``)."""
     if len(plant.misses) < MAX_MISSES_NOTED:
         plant.misses.append((k, unanswered, sent_late_ns, back_late_ns))
+
+
+@contextmanager
+def switch_interval(seconds: float | None) -> Iterator[None]:
+    """Within the block, Python's GIL switch interval is ``seconds`` (None: unchanged); the
+    old one after. A thread that wants the GIL asks the holder to drop it after this long;
+    with the default 5 ms the plant thread, woken at t_k while the controller thread works,
+    would wait for all of that work before it sends."""
+    old = sys.getswitchinterval()
+    if seconds is not None:
+        sys.setswitchinterval(seconds)
+    try:
+        yield
+    finally:
+        sys.setswitchinterval(old)

@@ -118,8 +118,8 @@ class ControllerService(ModeSelection):
         self.guards = {c: SecondSenderGuard(self.dt) for c in self.cfg.corners}
         tau = self.system.damper.coil_time_constant_s
         self.monitors = {c: ConsistencyMonitor(self.dt, tau) for c in self.cfg.corners}
-        self.step_us = Percentiles()
-        self.latency_us = Percentiles()
+        # the last 2048 samples: the once-a-second stats event sorts them inside the loop
+        self.step_us, self.latency_us = Percentiles(2048), Percentiles(2048)
         self.frames_in = 0
         self.frames_out = 0
         self.send_errors = 0

@@ -12,9 +12,23 @@ def summarise(values: Iterable[float] | np.ndarray, digits: int = 1) -> dict:
     x = np.asarray(values if isinstance(values, np.ndarray) else list(values), dtype=float)
     if x.size == 0:
         return {"p50": None, "p99": None, "max": None, "n": 0}
-    return {"p50": round(float(np.percentile(x, 50)), digits),
-            "p99": round(float(np.percentile(x, 99)), digits),
-            "max": round(float(x.max()), digits), "n": int(x.size)}
+    s = np.sort(x)          # one sort for both (np.percentile costs ~70 us a call here)
+    return {"p50": round(sorted_percentile(s, 0.5), digits),
+            "p99": round(sorted_percentile(s, 0.99), digits),
+            "max": round(float(s[-1]), digits), "n": int(x.size)}
+
+
+def sorted_percentile(s: np.ndarray, q: float) -> float:
+    """The ``q`` quantile (0..1) of the sorted, NaN-free ``s``, as ``np.percentile``'s default
+    (linear) method computes it: virtual index (n - 1) q, numpy's two-sided lerp
+    (tests/test_stats.py checks them equal)."""
+    pos = (s.size - 1) * q
+    lo = int(np.floor(pos))
+    hi = min(lo + 1, s.size - 1)
+    t = pos - lo
+    a, b = float(s[lo]), float(s[hi])
+    d = b - a
+    return b - d * (1.0 - t) if t >= 0.5 else a + d * t
 
 
 class Percentiles:
