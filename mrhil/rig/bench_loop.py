@@ -156,7 +156,8 @@ def os_jitter(seconds: float = 3.0) -> dict:
 def sleep_floor(hil, seconds: float) -> dict:
     """The bare sleep loop on the plant thread's footing: absolute 1-period deadlines by
     clock_nanosleep, SCHED_FIFO at ``plant.realtime_priority`` and ``plant.realtime_cpu``
-    where granted; ``late_periods``: periods it woke a whole period late or more."""
+    where granted; ``late_periods``: periods it woke a whole period late or more;
+    ``late_half_periods``: half a period or more (the plant's own skip threshold)."""
     period_ns = round(hil.system.control.period_s * 1e9)
     cpu = hil.plant.realtime_cpu
     g = srt.setup(priority=hil.plant.realtime_priority, lock_memory=False,
@@ -170,6 +171,7 @@ def sleep_floor(hil, seconds: float) -> dict:
     finally:
         srt.release(g)
     return {"periods": len(late), "late_periods": int((late >= period_ns).sum()),
+            "late_half_periods": int((late >= period_ns // 2).sum()),
             "late_us": pct(late / 1e3)}
 
 
@@ -205,7 +207,9 @@ def run_realtime(hil, strategy, duration_s) -> dict:
     return {"duration_s": duration_s, "steps": plant.n_steps, "wall_s": round(wall, 3),
             "os_wakeup_late_us": jitter,
             "sleep_floor_same_run": {"before": floor[0], "after": floor[1],
-                                     "late_periods": floor_late, "periods": floor_n},
+                                     "late_periods": floor_late, "periods": floor_n,
+                                     "late_half_periods": sum(f["late_half_periods"]
+                                                              for f in floor)},
             "lost_periods": lost,
             "lost_ratio_to_floor": round((lost / max(plant.n_steps, 1))
                                          / max(floor_late / max(floor_n, 1), 1e-9), 2)

@@ -217,8 +217,8 @@ def serve_loop(app: Any, duration_s: float | None, opts: RealtimeOptions | None 
     """The wall-clock loop of ``ControllerApp.serve``: one thread; the watchdog tick on
     absolute deadlines every control period; between ticks the thread waits on the bus (the
     receive's timeout is the time left to the next deadline), and every frame waiting is
-    handled per wake-up; woken half a period or more after a deadline, it handles the frames
-    waiting before the tick. Returns the loop's figures (also logged as ``realtime_stop``)."""
+    handled per wake-up; the frames waiting when a deadline comes are handled before its
+    tick. Returns the loop's figures (also logged as ``realtime_stop``)."""
     import threading
     opts = opts or RealtimeOptions()
     main = threading.current_thread() is threading.main_thread()
