@@ -360,3 +360,14 @@ def test_guard_slot_follows_the_schedule_across_a_skipped_period():
     assert g.check(2, b"c", 3.3 * P2) is Verdict.OK
     assert g.ref is not None and g.ref.slot_s == 3.0 * P2
     assert g.check(3, b"d", 4.0 * P2) is Verdict.OK
+
+
+def test_guard_slot_restarts_at_the_arrival_after_the_horizon():
+    """A frame 10.3 periods after the reference (beyond the 7-period horizon, the new
+    reference) takes its arrival as its slot, not the old schedule's 10.0: the next frame 0.7
+    periods later is EARLY."""
+    g = SecondSenderGuard(P2)
+    assert g.check(0, b"a", 0.0) is Verdict.OK
+    assert g.check(5, b"b", 10.3 * P2) is Verdict.OK
+    assert g.ref is not None and g.ref.slot_s == 10.3 * P2
+    assert g.check(6, b"c", 11.0 * P2) is Verdict.EARLY

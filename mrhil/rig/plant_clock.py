@@ -15,8 +15,9 @@ the next frame, the frames that waited are taken too (a thread that woke late fo
 judges them by their stamps); a corner still without an answer is a deadline miss of period k
 (``deadline_misses`` counts periods), and a frame stamped after the deadline is held for the
 next period, so the physics never uses a command that came late. A period the plant itself
-woke a whole period late or more (the machine held it up) is skipped: the physics advances on
-the last command, no frame is sent (``skipped_periods``).
+woke a whole period late or more (the machine held it up), or could send in only half a period
+late or more, is skipped: the physics advances on the last command, no frame is sent
+(``skipped_periods``). Each miss is noted (:func:`note_miss`) for mrhil/rig/bench_loop.py.
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ from mrhil.service import realtime as rt
 
 # a receive stamp further from now than this (or missing) is not trusted: the receive time
 MAX_STAMP_AGE_S = 1.0
+
 
 class Arrivals:
     """Received frames with their arrival on ``time.perf_counter`` (the plant's clock), one
