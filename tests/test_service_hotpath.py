@@ -350,7 +350,7 @@ def test_the_flat_consistency_check_equals_the_monitor_past_every_warm_up():
         a_svc, a_slot, a_mon = sides[0]
         b_svc, b_slot, b_mon = sides[1]
         a = watch_result(a_svc, a_slot, a_mon.check(body, wheel, stroke, coil, a_slot.last_cmd_a,
-                                                    ctl.estimator), k * DT)
+                                                    ctl.estimator, k * DT), k * DT)
         b = check_and_watch(b_svc, b_slot, b_mon, traits, body, wheel, stroke, coil, k * DT)
         assert a == b, k
         for s in (a_slot, b_slot):

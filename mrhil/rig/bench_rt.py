@@ -168,7 +168,14 @@ def service_run(hil, corners, engine, duration_s) -> dict:
                                                      "install_signals": False}, daemon=True)
     col.start()
     srv.start()
-    time.sleep(0.05)
+    # play once the service is serving: its real-time set-up (mlockall of this whole process:
+    # tens of ms in a big one, a test run's) comes first, and frames sent meanwhile would be
+    # answered late, a backlog (the coil would not follow the first commands)
+    t_wait = time.monotonic() + 5.0
+    while not any(e.get("event") == "realtime" for e in app.log.events) \
+            and time.monotonic() < t_wait:
+        time.sleep(0.002)
+    time.sleep(0.02)
     skipped = player.play(node, stop, sent)
     srv.join(duration_s + 10)
     time.sleep(0.05)

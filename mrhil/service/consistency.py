@@ -81,9 +81,20 @@ class ConsistencyMonitor:
         self.ratio_max = 0.0
         self.bias_above = 0                # consecutive checks above bias_ratio_limit
         self.expected_a: float | None = None
+        self.last_check_s: float | None = None   # the last frame the coil model stepped at
         self.current_err = 0.0
         self.current_err_max = 0.0
         self.tracking = False
+
+    def coil_gain(self, now_s: float | None) -> float:
+        """The coil lag's step since the last frame checked: ``coil_alpha`` a period, and
+        1 - (1 - coil_alpha)^n over n periods (frames lost or not sent: the coil went on
+        following the command; stepping it once would make the model lag the coil)."""
+        last, self.last_check_s = self.last_check_s, now_s
+        if now_s is None or last is None:
+            return self.coil_alpha
+        n = round((now_s - last) / self.dt)
+        return self.coil_alpha if n <= 1 else 1.0 - (1.0 - self.coil_alpha) ** min(n, 1000)
 
     def _nis(self, est) -> bool:
         if getattr(est, "updates", 0) < self.cfg.nis_warmup:
@@ -122,9 +133,10 @@ class ConsistencyMonitor:
         return self.ratio > self.cfg.bias_burst_ratio or self.bias_above >= self.bias_sustain_n
 
     def check(self, body_acc: float, wheel_acc: float, stroke: float, current_a: float,
-              commanded_a: float, est) -> tuple[str, str]:
+              commanded_a: float, est, now_s: float | None = None) -> tuple[str, str]:
         """One frame used by the controller (``commanded_a``: the command before this frame,
-        what the coil was following; ``est``: the corner's estimator after its update)."""
+        what the coil was following; ``est``: the corner's estimator after its update;
+        ``now_s``: the frame's time, for the coil model's step over lost periods)."""
         cfg = self.cfg
         why = ""
         if self.prev_stroke is not None:
@@ -145,7 +157,8 @@ class ConsistencyMonitor:
             return "implausible", why
         # coil current: the coil lag model from the previous commands
         e = self.expected_a
-        self.expected_a = commanded_a if e is None else e + self.coil_alpha * (commanded_a - e)
+        gain = self.coil_gain(now_s)
+        self.expected_a = commanded_a if e is None else e + gain * (commanded_a - e)
         if e is not None:
             err = abs(current_a - self.expected_a)
             self.current_err += self.current_alpha * (err - self.current_err)
@@ -173,7 +186,7 @@ def watch(svc, slot, msg, now_s: float) -> bool:
     mon = svc.monitors[slot.corner]
     return watch_result(svc, slot, mon.check(msg.body_acc_m_s2, msg.wheel_acc_m_s2, msg.stroke_m,
                                              msg.current_a, slot.last_cmd_a,
-                                             slot.controller.estimator), now_s)
+                                             slot.controller.estimator, now_s), now_s)
 
 
 def watch_result(svc, slot, result: tuple[str, str], now_s: float) -> bool:

@@ -105,7 +105,8 @@ def check_and_watch(svc, slot, mon, traits: EstimatorTraits, body: float, wheel:
         return True
     e = mon.expected_a
     commanded_a = slot.last_cmd_a
-    mon.expected_a = commanded_a if e is None else e + mon.coil_alpha * (commanded_a - e)
+    gain = mon.coil_gain(now_s)
+    mon.expected_a = commanded_a if e is None else e + gain * (commanded_a - e)
     if e is not None:
         err = abs(current_a - mon.expected_a)
         mon.current_err += mon.current_alpha * (err - mon.current_err)
