@@ -26,7 +26,11 @@ from mrhil.wire.messages import (
     Strategy,
 )
 from tests.conftest import CONFIGS
-from tests.test_wire_c_secoc import _nodes, harness  # noqa: F401  (the C node's harness)
+from tests.test_wire_c_secoc import (  # noqa: F401  (the C node's harness)
+    _nodes,
+    harness,
+    node_script,
+)
 
 DT = 0.001
 
@@ -109,13 +113,7 @@ def test_the_c_and_python_damper_nodes_take_modal_commands(harness):  # noqa: F8
     frames = [tx.encode(CurrentCommand(0, round(rng.uniform(0, 2.0), 3),
                                        (ControllerMode.MODAL_SKYHOOK, ControllerMode.MODAL_SMC)[k % 2],
                                        k % 16)) for k in range(200)]
-    lines = [f"N 0 {key.hex()} {lim.current_max_a} {lim.fail_safe_a}"]
-    want = []
-    for k, f in enumerate(frames):
-        lines.append(f"F {k * 1000} {f.data.hex()}")
-        py.feed(f.data, k * 1e-3)
-        py.period()
-        want.append(round(py.current_a, 6))
+    lines, want = node_script(frames, py, False, key, lim)
     out = harness(lines)
     got = [float(x.split()[1]) for x in out[1:]]
     assert got == pytest.approx(want, abs=1e-9)

@@ -173,6 +173,19 @@ def _nodes(auth):
     return codec, key, lim, py, signer
 
 
+def node_script(frames, py, auth, key, lim):
+    """The C harness's script for ``frames`` (one per 1 ms period) and what the Python node
+    ``py`` holds after each: (lines, currents rounded to 1 uA)."""
+    lines = [f"N {int(auth)} {key.hex()} {lim.current_max_a} {lim.fail_safe_a}"]
+    want = []
+    for k, f in enumerate(frames):
+        lines.append(f"F {k * 1000} {f.data.hex()}")
+        py.feed(f.data, k * 1e-3)
+        py.period()
+        want.append(round(py.current_a, 6))
+    return lines, want
+
+
 @pytest.mark.parametrize("auth", [False, True])
 def test_the_c_damper_node_equals_the_python_node_on_genuine_forged_and_missing(harness, auth):
     codec, key, lim, py, signer = _nodes(auth)
@@ -187,13 +200,7 @@ def test_the_c_damper_node_equals_the_python_node_on_genuine_forged_and_missing(
         f = forger.encode(CurrentCommand(0, 4.095, ControllerMode.FSMC, k % 16))
         frames.append(f if not auth else f._replace(data=f.data))
     frames.append(recorded)               # a replay
-    lines = [f"N {int(auth)} {key.hex()} {lim.current_max_a} {lim.fail_safe_a}"]
-    want = []
-    for k, f in enumerate(frames):
-        lines.append(f"F {k * 1000} {f.data.hex()}")
-        py.feed(f.data, k * 1e-3)
-        py.period()
-        want.append(round(py.current_a, 6))
+    lines, want = node_script(frames, py, auth, key, lim)
     lines += ["P"] * 10                   # the commands stop
     out = harness(lines)
     assert out[0] == "1"
