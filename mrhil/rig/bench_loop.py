@@ -36,6 +36,7 @@ from contextlib import contextmanager
 
 import numpy as np
 
+from mrhil.rig.bench_rt import sleep_lateness_ns
 from mrhil.rig.loop import run_loop
 from mrhil.service import realtime as srt
 from mrhil.service.bus import CanPort, open_virtual_bus, private_channel
@@ -163,11 +164,7 @@ def sleep_floor(hil, seconds: float) -> dict:
     g = srt.setup(priority=hil.plant.realtime_priority, lock_memory=False,
                  cpus=None if cpu is None else [cpu])
     try:
-        late = np.empty(int(seconds * 1e9 / period_ns))
-        t0 = time.monotonic_ns() + period_ns
-        for k in range(len(late)):
-            srt.sleep_until(t0 + k * period_ns)
-            late[k] = time.monotonic_ns() - t0 - k * period_ns
+        late = sleep_lateness_ns(seconds, hil.system.control.period_s)
     finally:
         srt.release(g)
     return {"periods": len(late), "late_periods": int((late >= period_ns).sum()),

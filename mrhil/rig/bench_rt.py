@@ -243,15 +243,22 @@ def floor_echo(hil, corners, duration_s) -> dict:
             "deadline_misses": sum(1 for v in pairs if v > period * 1e6) + len(sent) - len(lat)}
 
 
+def sleep_lateness_ns(seconds: float, period_s: float, sleep=rt.sleep_until) -> np.ndarray:
+    """The bare loop: ``sleep(t0 + k period)`` (an absolute CLOCK_MONOTONIC deadline in ns)
+    for ``seconds``; how late each wake-up came, ns. The floor of every real-time figure."""
+    p = round(period_s * 1e9)
+    late = np.empty(int(seconds * 1e9 / p))
+    t0 = time.monotonic_ns() + 1_000_000
+    for k in range(len(late)):
+        sleep(t0 + k * p)
+        late[k] = time.monotonic_ns() - t0 - k * p
+    return late
+
+
 def floor_sleep(seconds: float, period_s: float = 0.001) -> dict:
     """A bare loop on absolute deadlines: time.sleep, then clock_nanosleep with RT settings."""
     def loop(sleep):
-        late = np.empty(int(seconds / period_s))
-        t0 = time.monotonic_ns() + 1_000_000
-        p = round(period_s * 1e9)
-        for k in range(len(late)):
-            sleep(t0 + k * p)
-            late[k] = (time.monotonic_ns() - t0 - k * p) / 1e3
+        late = sleep_lateness_ns(seconds, period_s, sleep) / 1e3
         return {**summarise(late), "late_over_1_period": int((late > period_s * 1e6).sum())}
 
     def plain(d):

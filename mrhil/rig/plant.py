@@ -201,14 +201,14 @@ class PlantSim:
             self.nodes[c].off = True
 
     # -- one step, in parts -------------------------------------------------------------
-    def send_sensors(self, k: int, drain: bool = True) -> None:
-        # ``drain``: first take what is already waiting (late answers, status frames, commands queued
+    def send_sensors(self, k: int) -> None:
+        # first take what is already waiting (late answers, status frames, commands queued
         # before this plant started): they answer earlier frames. Without this a backlog of 16
         # or more frames would make a stale command echo frame k's counter (it wraps at 16)
         # and be taken for its answer, so the plant would run on commands 16 periods old.
+        # (The wall-clock driver, plant_clock.run, takes them through its Arrivals instead.)
         self._k = k
-        if drain:
-            self._drain()
+        self._drain()
         self.transmit(self.prepare_sensors(k))
 
     def prepare_sensors(self, k: int) -> list:

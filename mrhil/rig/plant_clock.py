@@ -29,27 +29,22 @@ from contextlib import contextmanager
 
 from mrhil.service import realtime as rt
 
-# a receive stamp further from now than this (or missing) is not trusted: the receive time
-MAX_STAMP_AGE_S = 1.0
-
 
 class Arrivals:
     """Received frames with their arrival on ``time.perf_counter`` (the plant's clock), one
-    frame of look-ahead: :meth:`take` returns the next frame that arrived by a deadline."""
+    frame of look-ahead: :meth:`take` returns the next frame that arrived by a deadline. The
+    arrival is the service's rule (``mrhil.service.realtime.ArrivalClock``: the receive stamp
+    moved onto the monotonic clock, never going back, the receive time for a stamp missing,
+    in the future or over 1 s old), moved onto ``perf_counter`` (``to_perf``)."""
 
     def __init__(self, port):
         self.port = port
         self.held = None           # (msg, arrival_s): received, but after the last deadline
-        self.last_s = 0.0          # arrivals never go back (stamps of several senders)
+        self.clock = rt.ArrivalClock()
+        self.to_perf = time.perf_counter() - time.monotonic()  # both CLOCK_MONOTONIC on Linux
 
     def arrival_s(self, msg) -> float:
-        now = time.perf_counter()
-        if msg.timestamp:
-            age_s = time.time() - msg.timestamp
-            if 0.0 <= age_s <= MAX_STAMP_AGE_S:
-                now -= age_s
-        self.last_s = max(now, self.last_s)
-        return self.last_s
+        return self.clock.arrival_s(msg.timestamp) + self.to_perf
 
     def take(self, deadline_s: float, block: bool):
         """The next (msg, arrival_s) that arrived by ``deadline_s`` (``time.perf_counter``),
@@ -81,8 +76,8 @@ def run(plant) -> None:
     """The driver (see the module docstring)."""
     period = round(plant.dt * 1e9)
     mono = time.monotonic_ns
-    to_perf = time.perf_counter() - time.monotonic()       # both CLOCK_MONOTONIC on Linux
     arrivals = Arrivals(plant.port)
+    to_perf = arrivals.to_perf
     n_steps = plant.n_steps
     t0 = mono()
     k = 0
