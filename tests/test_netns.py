@@ -85,11 +85,15 @@ def test_netns_without_privileges_says_so_in_one_line():
     import shutil
     if os.geteuid() != 0 or shutil.which("setpriv") is None:
         pytest.skip("needs root and setpriv (util-linux) to drop to an unprivileged user")
-    r = subprocess.run(["setpriv", "--reuid", "65534", "--regid", "65534", "--clear-groups",
-                        *netns.netns_command(["true"])], capture_output=True, text=True,
-                       timeout=60)
-    if "Permission denied" in r.stderr and "mrhil netns" not in r.stderr:
-        pytest.skip(f"the unprivileged user cannot run this Python: {r.stderr.strip()}")
+    nobody = ["setpriv", "--reuid", "65534", "--regid", "65534", "--clear-groups"]
+    # the unprivileged user must reach this checkout (a clone in a 0700 `mktemp -d` it cannot)
+    probe = subprocess.run([*nobody, sys.executable, "-c", "import mrhil.rig.netns"],
+                           capture_output=True, text=True, timeout=60)
+    if probe.returncode != 0:
+        pytest.skip("the unprivileged user cannot run this Python and import mrhil here: "
+                    f"{probe.stderr.strip().splitlines()[-1:]}")
+    r = subprocess.run([*nobody, *netns.netns_command(["true"])], capture_output=True,
+                       text=True, timeout=60)
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("mrhil netns: unshare(CLONE_NEWNET) is not "
