@@ -11,6 +11,7 @@ transmit queue) are retried with back-off and counted, never raised to the calle
 
 from __future__ import annotations
 
+import queue
 import sys
 import time
 import uuid
@@ -20,6 +21,9 @@ from pathlib import Path
 from typing import IO
 
 import can
+from can import CanProtocol
+from can.interfaces.virtual import VirtualBus
+from can.interfaces.virtual import channels_lock as virtual_channels_lock
 
 from mrhil.errors import ConfigError
 from mrhil.service import mcast
@@ -75,12 +79,57 @@ def private_channel(prefix: str = "mrhil") -> str:
     return f"{prefix}-{uuid.uuid4().hex[:8]}"
 
 
+class LeanVirtualBus(VirtualBus):
+    """python-can's ``virtual`` bus with a cheaper hand-over: the same channels (a plain
+    ``can.Bus(interface="virtual")`` on the channel sees its frames and it theirs), the same
+    received messages field for field, at a quarter of the cost.
+
+    ``VirtualBus.send`` gives every receiver a ``copy.deepcopy`` of the message and its
+    receive queue is a ``queue.Queue`` (a lock and a condition in Python); on the rig's
+    4-corner loop that was 6.8 us per frame sent and received, a tenth of the period's work
+    (docs/full-vehicle.md, "Real time"). Here the copy is one ``Message`` with the data's
+    bytes copied (all a deep copy does for a message whose channel is a string) and the
+    receive queue, when unbounded, a ``queue.SimpleQueue`` (C): 1.6 us.
+    tests/test_bus_lean_virtual.py checks it against python-can's own."""
+
+    def __init__(self, channel: str, receive_own_messages: bool = False, rx_queue_size: int = 0,
+                 **kwargs) -> None:
+        super().__init__(channel=channel, receive_own_messages=receive_own_messages,
+                         rx_queue_size=rx_queue_size, **kwargs)
+        if rx_queue_size == 0:          # a bounded queue keeps python-can's (queue.Full)
+            lean: queue.SimpleQueue = queue.SimpleQueue()
+            with virtual_channels_lock:
+                self.channel[self.channel.index(self.queue)] = lean  # type: ignore[call-overload]
+            self.queue = lean  # type: ignore[assignment]
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        self._check_if_open()
+        stamp = msg.timestamp if self.preserve_timestamps else time.time()
+        own = self.queue
+        all_sent = True
+        for bus_queue in self.channel:
+            if bus_queue is own and not self.receive_own_messages:
+                continue
+            copy = can.Message(timestamp=stamp, arbitration_id=msg.arbitration_id,
+                               is_extended_id=msg.is_extended_id,
+                               is_remote_frame=msg.is_remote_frame,
+                               is_error_frame=msg.is_error_frame, channel=self.channel_id,
+                               dlc=msg.dlc, data=bytearray(msg.data), is_fd=msg.is_fd,
+                               is_rx=bus_queue is not own, bitrate_switch=msg.bitrate_switch,
+                               error_state_indicator=msg.error_state_indicator)
+            try:
+                bus_queue.put(copy, block=True, timeout=timeout)
+            except queue.Full:
+                all_sent = False
+        if not all_sent:
+            raise can.CanOperationError("Could not send message to one or more recipients")
+
+
 def open_virtual_bus(channel: str, fd: bool = False) -> can.BusABC:
-    """python-can's in-process ``virtual`` bus on ``channel`` (never its own messages back)."""
-    kwargs: dict = {"interface": "virtual", "channel": channel, "receive_own_messages": False}
-    if fd:
-        kwargs["fd"] = True
-    return can.Bus(**kwargs)
+    """An in-process ``virtual`` bus on ``channel`` (never its own messages back):
+    :class:`LeanVirtualBus`, python-can's virtual bus with a cheaper hand-over."""
+    return LeanVirtualBus(channel, receive_own_messages=False,
+                          protocol=CanProtocol.CAN_FD if fd else CanProtocol.CAN_20)
 
 
 LOG_SUFFIXES = (".log", ".asc", ".blf")
