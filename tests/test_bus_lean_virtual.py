@@ -90,3 +90,22 @@ def test_own_messages_bounded_queues_and_shutdown_behave_as_python_cans():
     assert ch not in channels                                    # both queues left the channel
     with pytest.raises(can.CanOperationError):
         own.send(can.Message(arbitration_id=3))
+
+
+def test_receive_filters_and_timeouts_behave_as_python_cans():
+    ch = private_channel("lean")
+    tx, rx, plain = open_virtual_bus(ch), open_virtual_bus(ch), VirtualBus(channel=ch)
+    try:
+        assert rx.recv(0.0) is None and rx.recv(0.01) is None and rx.recv(-1.0) is None
+        for bus in (rx, plain):
+            bus.set_filters([{"can_id": 0x20, "can_mask": 0x7FF, "extended": False}])
+        for can_id in (0x10, 0x20, 0x30):
+            tx.send(can.Message(arbitration_id=can_id, data=b"\x00", is_extended_id=False))
+        assert rx.recv(0.05).arbitration_id == plain.recv(0.05).arbitration_id == 0x20
+        assert rx.recv(0.01) is None and plain.recv(0.01) is None
+        rx.set_filters(None)
+        tx.send(can.Message(arbitration_id=0x30, data=b"\x00", is_extended_id=False))
+        assert rx.recv(0.05).arbitration_id == 0x30
+    finally:
+        for bus in (tx, rx, plain):
+            bus.shutdown()

@@ -11,6 +11,7 @@ transmit queue) are retried with back-off and counted, never raised to the calle
 
 from __future__ import annotations
 
+import logging
 import queue
 import sys
 import time
@@ -29,6 +30,8 @@ from mrhil.errors import ConfigError
 from mrhil.service import mcast
 from mrhil.service.config import CanConfig
 from mrhil.wire.codec import Frame
+
+_CAN_LOG = logging.getLogger("can.bus")     # python-can's BusABC.recv logs here
 
 
 def bus_kwargs(cfg: CanConfig, channel: str | None = None) -> dict:
@@ -89,7 +92,8 @@ class LeanVirtualBus(VirtualBus):
     4-corner loop that was 6.8 us per frame sent and received, a tenth of the period's work
     (docs/full-vehicle.md, "Real time"). Here the copy is one ``Message`` with the data's
     bytes copied (all a deep copy does for a message whose channel is a string) and the
-    receive queue, when unbounded, a ``queue.SimpleQueue`` (C): 1.6 us.
+    receive queue, when unbounded, a ``queue.SimpleQueue`` (C), and a receive without filters
+    skips ``BusABC.recv``'s filter loop: 1.6 us.
     tests/test_bus_lean_virtual.py checks it against python-can's own."""
 
     def __init__(self, channel: str, receive_own_messages: bool = False, rx_queue_size: int = 0,
@@ -123,6 +127,20 @@ class LeanVirtualBus(VirtualBus):
                 all_sent = False
         if not all_sent:
             raise can.CanOperationError("Could not send message to one or more recipients")
+
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        """``BusABC.recv`` without its filter loop when no filters are set (with filters:
+        python-can's own). The same message, the same None after ``timeout``."""
+        if self._filters is not None:
+            return super().recv(timeout)
+        self._check_if_open()
+        try:
+            msg = self.queue.get(True, None if timeout is None else max(0.0, timeout))
+        except queue.Empty:
+            return None
+        if _CAN_LOG.isEnabledFor(self.RECV_LOGGING_LEVEL):
+            _CAN_LOG.log(self.RECV_LOGGING_LEVEL, "Received: %s", msg)
+        return msg
 
 
 def open_virtual_bus(channel: str, fd: bool = False) -> can.BusABC:
