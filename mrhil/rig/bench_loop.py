@@ -10,6 +10,11 @@ Three measurements, one corner at the 1 kHz control rate (configs/hil_virtual.ya
   misses (a command that answers frame k arrives after period k ended), ``skipped_periods``
   (periods the plant thread itself was held up past, so sent no frame) and latency;
   ``os_wakeup_late_us``: a bare 1 ms sleep loop's lateness just before, the machine's own jitter;
+  ``sleep_floor_same_run``: the bare sleep loop on the plant thread's footing for half the
+  duration just before and just after (the issue's floor); ``work_floor_same_run``: the same
+  loop with the loop's own work per period (a 1 s lockstep run's time per step, as calibrated
+  arithmetic) after each wake, a quarter of the duration before and after: the periods in
+  which the machine did not give a loop that much CPU in time;
 * ``service_1khz`` (mrhil/rig/bench_rt.py): the service alone at 1 kHz for 1 and 4 corners with
   the Python and the C engine: CPU share of a core, handler time, latency, deadline misses, and
   in the same run the floors (a bare python-can echo, a bare 1 ms sleep loop);
@@ -36,7 +41,7 @@ from contextlib import contextmanager
 
 import numpy as np
 
-from mrhil.rig.bench_rt import sleep_lateness_ns
+from mrhil.rig.bench_rt import burn_steps, sleep_lateness_ns, work_lateness_ns
 from mrhil.rig.loop import run_loop
 from mrhil.service import realtime as srt
 from mrhil.service.bus import CanPort, open_virtual_bus, private_channel
@@ -172,6 +177,20 @@ def sleep_floor(hil, seconds: float) -> dict:
             "late_us": pct(late / 1e3)}
 
 
+def work_floor(hil, seconds: float, steps: int) -> dict:
+    """:func:`sleep_floor` with ``burn(steps)`` of work after each wake
+    (``bench_rt.work_lateness_ns``); ``late_periods``: periods whose work was not done by the
+    period's end."""
+    cpu = hil.plant.realtime_cpu
+    g = srt.setup(priority=hil.plant.realtime_priority, lock_memory=False,
+                 cpus=None if cpu is None else [cpu])
+    try:
+        late = work_lateness_ns(seconds, hil.system.control.period_s, steps)
+    finally:
+        srt.release(g)
+    return {"periods": len(late), "late_periods": int((late >= 0).sum())}
+
+
 def miss_causes(plant, period_s: float) -> dict:
     """Each missed period to one cause, in this order: ``plant_sent_late`` (the plant sent
     the frames a quarter period or more after t_k: its own wake-up or work), ``held_up`` (its
@@ -193,9 +212,16 @@ def run_realtime(hil, strategy, duration_s) -> dict:
     """The real-time loop, with the bare sleep loop for half its duration just before and
     just after it (the same run's floor, on the plant thread's footing)."""
     jitter = os_jitter()
+    ls = run_lockstep(hil, strategy, 1.0)
+    work_us = 1e6 * ls["wall_s"] / max(ls["steps"], 1)      # the loop's work per period
+    steps = burn_steps(work_us)
+    work = [work_floor(hil, duration_s / 4, steps)]
     floor = [sleep_floor(hil, duration_s / 2)]
     run, (lat, unanswered), gcw, wall = _timed_run(hil, strategy, duration_s, "realtime")
     floor.append(sleep_floor(hil, duration_s / 2))
+    work.append(work_floor(hil, duration_s / 4, steps))
+    work_late = sum(w["late_periods"] for w in work)
+    work_n = sum(w["periods"] for w in work)
     plant, st = run.plant, run.controller
     lat_a = np.asarray(lat)
     floor_late = sum(f["late_periods"] for f in floor)
@@ -207,10 +233,16 @@ def run_realtime(hil, strategy, duration_s) -> dict:
                                      "late_periods": floor_late, "periods": floor_n,
                                      "late_half_periods": sum(f["late_half_periods"]
                                                               for f in floor)},
+            "work_floor_same_run": {"work_us": round(work_us, 1), "burn_steps": steps,
+                                    "before": work[0], "after": work[1],
+                                    "late_periods": work_late, "periods": work_n},
             "lost_periods": lost,
             "lost_ratio_to_floor": round((lost / max(plant.n_steps, 1))
                                          / max(floor_late / max(floor_n, 1), 1e-9), 2)
             if floor_late else None,
+            "lost_ratio_to_work_floor": round((lost / max(plant.n_steps, 1))
+                                              / max(work_late / max(work_n, 1), 1e-9), 2)
+            if work_late else None,
             "deadline_misses": plant.deadline_misses,
             "miss_causes": miss_causes(plant, hil.system.control.period_s),
             "guard_early": {c: g.get("early", 0) for c, g in st.get("guards", {}).items()},
@@ -335,6 +367,12 @@ def run_bench_loop(hil, config: str, strategy: str = "fsmc", duration_s: float =
         rt["lost_periods"] / max(rt["steps"], 1)
         <= rt["sleep_floor_same_run"]["late_periods"]
         / max(rt["sleep_floor_same_run"]["periods"], 1),
+        # not the issue's goal, what explains it: the same floor with the loop's own work per
+        # period (the lockstep loop's time per step) after each wake
+        "lost_periods_within_work_floor": None if rt is None else
+        rt["lost_periods"] / max(rt["steps"], 1)
+        <= rt["work_floor_same_run"]["late_periods"]
+        / max(rt["work_floor_same_run"]["periods"], 1),
     }
     res["note"] = note(res)
     return res

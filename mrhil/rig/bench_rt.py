@@ -255,6 +255,54 @@ def sleep_lateness_ns(seconds: float, period_s: float, sleep=rt.sleep_until) -> 
     return late
 
 
+def burn(n: int) -> int:
+    """``n`` steps of plain Python arithmetic: CPU work, no memory traffic, no system call."""
+    x = 0
+    for i in range(n):
+        x += i
+    return x
+
+
+def burn_steps(work_us: float) -> int:
+    """How many :func:`burn` steps take ``work_us`` on this machine at its quickest (the
+    fastest of 20 timed calls: a calibration slowed down by the machine would shorten the
+    work)."""
+    n = 20_000
+    best = min(_timed_ns(burn, n) for _ in range(20))
+    return max(1, round(work_us * 1e3 * n / best))
+
+
+def _timed_ns(fn, *args) -> int:
+    t = time.perf_counter_ns()
+    fn(*args)
+    return time.perf_counter_ns() - t
+
+
+def work_lateness_ns(seconds: float, period_s: float, steps: int) -> np.ndarray:
+    """The bare loop with work: ``sleep(t0 + k period)``, then ``burn(steps)``; for each period,
+    how late after the period's end its work was done, ns (>= 0: the machine did not give the
+    loop that much CPU within the period). A wake a whole period late or more skips to the
+    current period, as the plant does, each period slept through counted late. The floor of a
+    loop that needs that much work per period, as :func:`sleep_lateness_ns` is of one that
+    needs none."""
+    p = round(period_s * 1e9)
+    late = np.empty(int(seconds * 1e9 / p))
+    t0 = time.monotonic_ns() + 1_000_000
+    k = 0
+    while k < len(late):
+        rt.sleep_until(t0 + k * p)
+        woke = time.monotonic_ns() - t0 - k * p
+        if woke >= p:
+            n = min(woke // p, len(late) - k)
+            late[k:k + n] = woke - p
+            k += n
+            continue
+        burn(steps)
+        late[k] = time.monotonic_ns() - t0 - (k + 1) * p
+        k += 1
+    return late
+
+
 def floor_sleep(seconds: float, period_s: float = 0.001) -> dict:
     """A bare loop on absolute deadlines: time.sleep, then clock_nanosleep with RT settings."""
     def loop(sleep):
