@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 from mrhil.wire.codec import Codec, Decoded, Frame, Rejection
 from mrhil.wire.e2e import Channel
+from mrhil.wire.e2e_fast import commit, nominal
 from mrhil.wire.frameauth import (
     AUTH_REASONS,
     FrameSigner,
@@ -44,9 +45,12 @@ class DamperNode:
     """One corner's damper node: receive commands, decide the coil current."""
 
     def __init__(self, codec: Codec, corner: int, limits: NodeLimits, channel: Channel,
-                 verifier: FrameVerifier | None, decode=None):
+                 verifier: FrameVerifier | None, decode=None, lean: bool = False):
         self.codec = codec
         self.decode = decode or codec.decode   # the straight-line codec's: the same results
+        # the lean plant's node: a nominal frame's E2E check by mrhil.wire.e2e_fast (the same
+        # state changes as Channel.feed; tests/test_plant_engines.py)
+        self.lean = lean
         self.spec = codec.spec_for(CurrentCommand, corner)
         self.limits = limits
         self.channel = channel
@@ -64,6 +68,16 @@ class DamperNode:
     def feed(self, data, now_s: float) -> Decoded | None:
         """One frame with this node's command id: the accepted command, or None."""
         result: Decoded | Rejection = self.decode(self.spec.frame_id, data)
+        if self.lean and self.verifier is None and type(result) is Decoded:
+            e2e = nominal(self.channel, result.counter, now_s)
+            if e2e is not None:        # Channel.feed's nominal case, then this method's
+                commit(self.channel, result.counter, now_s, *e2e)
+                self.channel.last = result
+                self.accepted += 1
+                self.off = False
+                self.commanded_a = result.message.current_a
+                self.periods_since_good = 0
+                return result
         if isinstance(result, Decoded) and self.verifier is not None:
             verdict = self.verifier.verify(self.spec.frame_id, bytes(data), now_s)
             if not verdict.ok and verdict.reason is not None:

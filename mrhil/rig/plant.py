@@ -174,7 +174,7 @@ class PlantSim:
         self.nodes = {c: DamperNode(self.codec, c, lim,
                                     self.receiver.channel_for(CurrentCommand, c),
                                     self.crypto.verifier if self.crypto else None,
-                                    self.wire.decode) for c in corners}
+                                    self.wire.decode, self.lean) for c in corners}
         self._node_by_id = {n.spec.frame_id: (c, n) for c, n in self.nodes.items()}
 
     def _reboot_corners(self, corners) -> None:
@@ -188,7 +188,7 @@ class PlantSim:
             node = self.nodes[c]
             self.nodes[c] = DamperNode(self.codec, c, node.limits, fresh,
                                        self.crypto.verifier if self.crypto else None,
-                                       self.wire.decode)
+                                       self.wire.decode, self.lean)
         self._node_by_id = {n.spec.frame_id: (c, n) for c, n in self.nodes.items()}
 
     def coil_off(self, corners=None) -> None:

@@ -17,8 +17,9 @@ the controller's corners, as bytes, plain or authenticated, with
 Anything else returns None and the readable path (``ControllerService._handle``, the
 reference) handles the frame from the start, so every fault path is the reference's own. When
 it takes a frame, it makes the same state changes the reference makes, in the same order,
-written out with the objects' attributes bound once at start-up: profile 2 state and window,
-guard, stuck counters, the control step, the consistency monitor
+written out with the objects' attributes bound once at start-up: the E2E channel's (profile 2
+state and window, by ``mrhil.wire.e2e_fast``, which the rig's damper nodes use too), guard,
+stuck counters, the control step, the consistency monitor
 (``ConsistencyMonitor.check``, which stays the one implementation), the limiter, the mode, the
 command (``FastCodec.command_bytes``) and its alive counter; with authentication, first the
 verifier's ``commit`` (verify's own state change) and the freshness file's ``maybe_save``, and
@@ -33,7 +34,6 @@ last accepted ``Decoded``) for frames taken here; the service reads ``slot.last_
 from __future__ import annotations
 
 import time
-from math import floor
 from typing import TYPE_CHECKING
 
 from mrhil.service.codes import FaultCode
@@ -42,17 +42,13 @@ from mrhil.service.consistency_fast import EstimatorTraits, check_and_watch
 from mrhil.service.frameauth import ServiceFrameAuth
 from mrhil.service.guards import RefFrame, next_slot
 from mrhil.wire.codec import Frame
-from mrhil.wire.e2e_p02 import MAX_DELTA_COUNTER_LIMIT, P02Status, PStatus, SMState
+from mrhil.wire.e2e_fast import commit, nominal
 from mrhil.wire.fastcodec import FastCodec
 from mrhil.wire.messages import ControllerMode, CurrentCommand, RequestedMode, SensorFrame
 
 if TYPE_CHECKING:
     from mrhil.service.core import ControllerService
 
-_OK = PStatus.OK
-_ERROR = PStatus.ERROR
-_VALID = SMState.VALID
-_P02_OK = P02Status.OK
 _FAIL_SAFE = ControllerMode.FAIL_SAFE
 _PASSIVE = ControllerMode.PASSIVE
 _SAFE = RequestedMode.SAFE
@@ -63,7 +59,7 @@ _perf = time.perf_counter
 
 class _Corner:
     """What the hot path needs of one corner, bound once."""
-    __slots__ = ("slot", "ch", "p02", "p02_cfg", "sm", "sm_cfg", "window", "guard", "gcfg",
+    __slots__ = ("slot", "ch", "guard", "gcfg",
                  "monitor", "values", "command", "cmd_key", "cmd_id", "cmd_name", "corner",
                  "traits", "match")
 
@@ -73,9 +69,6 @@ class _Corner:
         self.corner = corner
         self.slot = svc.slots[corner]
         self.ch = svc.receiver.channels[sid]
-        self.p02, self.p02_cfg = self.ch.p02, self.ch.p02_config
-        self.sm, self.sm_cfg = self.ch.sm, self.ch.sm_config
-        self.window = self.sm.profile_status_window
         self.guard = svc.guards[corner]
         self.gcfg = self.guard.cfg
         self.monitor = svc.monitors[corner]
@@ -97,8 +90,9 @@ def hot_path(svc: ControllerService):
     corners = {}
     for c in svc.cfg.corners:
         k = _Corner(svc, c, fast)
-        cfg = k.sm_cfg
-        if not (cfg.window_size_valid == len(k.window) and k.ch.spec.frame_id not in svc.tx_ids):
+        cfg = k.ch.sm_config
+        if not (cfg.window_size_valid == len(k.ch.sm.profile_status_window)
+                and k.ch.spec.frame_id not in svc.tx_ids):
             return None
         corners[k.ch.spec.frame_id] = k
     return HotPath(svc, corners).handle
@@ -127,33 +121,13 @@ class HotPath:
             return None
         svc = self.svc
         ch = k.ch
-        # --- E2E channel (Channel.feed): no missed check, no timeout due, VALID, counter + 1
-        last_rx = ch._last_rx_s
-        if last_rx is not None and floor((now_s - last_rx) / ch.check_period_s - 0.5 + 1e-9) \
-                > ch._missed_done:
-            return None
-        if ch.timed_out or (ch.last_good_s is not None and now_s - ch.last_good_s > ch.timeout_s):
-            return None
         v = k.values(data)
         if v is None:
             return None
         counter, body, wheel, stroke, coil, fault_bits = v
-        p02, cfg = k.p02, k.p02_cfg
-        if (p02.wait_for_first_data or (counter - p02.last_valid_counter) % 16 != 1
-                or p02.no_new_or_repeated_data_counter > cfg.max_no_new_or_repeated_data
-                or p02.sync_counter > 0):
-            return None
-        sm, smc, window = k.sm, k.sm_cfg, k.window
-        if sm.sm_state is not _VALID:
-            return None
-        size = smc.window_size_valid
-        top = sm.window_top_index
-        if top >= size:
-            top = 0
-        old = window[top]
-        ok = window.count(_OK) + (old is not _OK)
-        err = window.count(_ERROR) - (old is _ERROR)
-        if err > smc.max_error_state_valid or ok < smc.min_ok_state_valid:
+        # --- E2E channel (Channel.feed): no missed check, no timeout due, VALID, counter + 1
+        e2e = nominal(ch, counter, now_s)
+        if e2e is None:
             return None
         # --- second-sender guard (SecondSenderGuard._verdict): OK only
         g, gc = k.guard, k.gcfg
@@ -206,23 +180,7 @@ class HotPath:
             if fv is not None:
                 self.commit(can_id, fv)
             self.save(now_s)
-        ch.received += 1
-        ch._last_rx_s = now_s
-        ch._missed_done = 0
-        p02.new_data_available = True
-        if p02.max_delta_counter < MAX_DELTA_COUNTER_LIMIT:
-            p02.max_delta_counter += 1
-        p02.max_delta_counter = cfg.max_delta_counter_init
-        p02.last_valid_counter = counter
-        p02.lost_data = 0
-        p02.no_new_or_repeated_data_counter = 0
-        p02.status = _P02_OK
-        window[top] = _OK
-        sm.ok_count = ok
-        sm.error_count = err
-        sm.window_top_index = 0 if top == size - 1 else top + 1
-        ch.accepted += 1
-        ch.last_good_s = now_s
+        commit(ch, counter, now_s, *e2e)
         g.tokens = tokens - 1.0
         g.tokens_s = now_s
         g.ref = RefFrame(counter, now_s, data,
