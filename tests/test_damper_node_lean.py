@@ -8,6 +8,9 @@ from __future__ import annotations
 
 import dataclasses
 import random
+from dataclasses import replace
+
+import pytest
 
 from mrhil.rig.nodes import DamperNode, NodeLimits
 from mrhil.service.config import load_hil, make_codec
@@ -34,8 +37,9 @@ def attrs(obj) -> dict:
             for f in dataclasses.fields(obj)}
 
 
-def make_nodes(hil):
+def make_nodes(hil, e2e=None):
     codec = make_codec(hil.can)
+    e2e = e2e or hil.can.e2e
     fast = FastCodec(codec)
     dt = hil.system.control.period_s
     name = codec.spec_for(CurrentCommand, 0).name
@@ -43,15 +47,22 @@ def make_nodes(hil):
                      timeout_periods=int(hil.can.e2e.timeout_periods))
     out = []
     for lean in (True, False):
-        ch = Receiver(codec, hil.can.e2e, control_period_s=dt, names=[name]).channel_for(
+        ch = Receiver(codec, e2e, control_period_s=dt, names=[name]).channel_for(
             CurrentCommand, 0)
         out.append(DamperNode(codec, 0, lim, ch, None, fast.decode, lean=lean))
     return codec, dt, out
 
 
-def test_the_lean_node_equals_the_readable_node_on_a_hostile_stream():
+# the bus file's E2E parameters, and ones that re-synchronise (SyncCounterInit 2) after a
+# pause of two checks (MaxNoNewOrRepeatedData 1) and stay VALID through more errors
+E2E_VARIANTS = {"bus file": {}, "sync": {"sync_counter_init": 2, "max_no_new_or_repeated_data": 1,
+                                         "invalid_after_bad_frames": 6}}
+
+
+@pytest.mark.parametrize("variant", list(E2E_VARIANTS))
+def test_the_lean_node_equals_the_readable_node_on_a_hostile_stream(variant):
     hil = load_hil(CONFIGS / "hil_full.yaml")
-    codec, dt, (lean, ref) = make_nodes(hil)
+    codec, dt, (lean, ref) = make_nodes(hil, replace(hil.can.e2e, **E2E_VARIANTS[variant]))
     sender = Sender(codec)
     rng = random.Random(11)
     t = 0.0
@@ -59,10 +70,15 @@ def test_the_lean_node_equals_the_readable_node_on_a_hostile_stream():
     kinds: dict[str, int] = {}
     taken_lean = 0
     for i in range(6000):
-        kind = rng.choices(["ok", "lost", "repeat", "replay", "jump", "crc", "range", "silence"],
-                           [80, 5, 3, 2, 3, 3, 2, 1])[0]
+        kind = rng.choices(["ok", "lost", "repeat", "replay", "jump", "crc", "range", "silence",
+                            "pause", "half"], [80, 5, 3, 2, 3, 3, 2, 1, 3, 3])[0]
         kinds[kind] = kinds.get(kind, 0) + 1
-        t += dt * (1 + rng.uniform(-0.2, 0.2))
+        if kind == "half":
+            t += 1.5 * dt          # a missed-period check due exactly now (the 1e-9 of its rule)
+        else:
+            t += dt * (1 + rng.uniform(-0.2, 0.2))
+        if kind == "pause":
+            t += 2.5 * dt          # the sender paused: no frame, the counter not moved on
         current = rng.uniform(0.0, 2.0) if kind != "range" else 4.0   # above the node's I_max
         frame = sender.encode(CurrentCommand(0, current, ControllerMode.FSMC, i % 16))
         data = frame.data

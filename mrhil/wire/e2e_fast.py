@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from math import floor
 
-from mrhil.wire.e2e_p02 import MAX_DELTA_COUNTER_LIMIT, P02Status, PStatus, SMState
+from mrhil.wire.e2e_p02 import P02Status, PStatus, SMState
 
 _OK = PStatus.OK
 _ERROR = PStatus.ERROR
@@ -65,8 +65,8 @@ def commit(ch, counter: int, now_s: float, top: int, ok: int, err: int) -> None:
     ch._missed_done = 0
     p02 = ch.p02
     p02.new_data_available = True
-    if p02.max_delta_counter < MAX_DELTA_COUNTER_LIMIT:
-        p02.max_delta_counter += 1
+    # (E2E_P02Check first counts MaxDeltaCounter up, then, the counter being one up, sets it to
+    # MaxDeltaCounterInit: only the second leaves a trace)
     p02.max_delta_counter = ch.p02_config.max_delta_counter_init
     p02.last_valid_counter = counter
     p02.lost_data = 0
