@@ -59,3 +59,37 @@ def test_a_wake_whole_periods_late_skips_them_each_counted_late(monkeypatch):
     late = run(monkeypatch, {3: 2_400_000}, {})      # woken in period 5
     assert list(np.flatnonzero(late >= 0)) == [3, 4]
     assert (late[5:] < 0).all()                    # period 5 on: back on schedule
+
+
+def realtime(misses, skipped, floor_late, floor_half, work_late, steps=10000):
+    return {"lockstep": {"latency_us": {"p99": 100.0}},
+            "realtime_thread": {
+                "steps": steps, "deadline_misses": misses, "skipped_periods": skipped,
+                "lost_periods": misses + skipped, "latency_us": {"p99": 250.0},
+                "sleep_floor_same_run": {"late_periods": floor_late, "periods": 10000,
+                                         "late_half_periods": floor_half},
+                "work_floor_same_run": {"late_periods": work_late, "periods": 5000}}}
+
+
+def test_the_goals_compare_rates_per_period_with_each_floor():
+    from mrhil.rig.bench_loop import goals
+    g = goals(realtime(misses=12, skipped=24, floor_late=16, floor_half=35, work_late=4))
+    assert g["lost_periods_within_sleep_floor"] is False         # 36 > 16 of 10000
+    assert g["lost_periods_within_work_floor"] is False          # 0.0036 > 4 / 5000
+    assert g["misses_within_sleep_floor"] is True                # 12 <= 16
+    assert g["skipped_within_half_period_floor"] is True         # 24 <= 35
+    assert g["zero_deadline_misses_1khz"] is False
+    assert g["p99_latency_under_300us_thread"] is True
+    g = goals(realtime(misses=0, skipped=5, floor_late=5, floor_half=5, work_late=3))
+    assert g["lost_periods_within_sleep_floor"] and g["lost_periods_within_work_floor"]
+    # a work floor of 5000 periods: by its rate, not its count (5 lost of 10000 > 3 late, but
+    # 0.0005 <= 3 / 5000), and a rate above it fails
+    assert goals(realtime(0, 5, 9, 9, 3))["lost_periods_within_work_floor"] is True
+    assert goals(realtime(0, 7, 9, 9, 3))["lost_periods_within_work_floor"] is False
+
+
+def test_without_the_real_time_run_its_goals_are_none():
+    from mrhil.rig.bench_loop import goals
+    g = goals({"lockstep": {"latency_us": {"p99": 350.0}}})
+    assert g["p99_latency_under_300us_lockstep"] is False
+    assert {k for k, v in g.items() if v is None} == set(g) - {"p99_latency_under_300us_lockstep"}

@@ -337,6 +337,39 @@ def note(res: dict) -> str:
             f"{res['lockstep']['gc_pauses_us']['max']} us).")
 
 
+def goals(res: dict) -> dict:
+    """The benchmark's goals from its document (``realtime_thread`` missing: those None)."""
+    rt = res.get("realtime_thread")
+
+    def rate(n, of) -> float:
+        return n / max(of, 1)
+    floor = rt and rt["sleep_floor_same_run"]
+    work = rt and rt["work_floor_same_run"]
+    return {
+        "p99_latency_under_300us_lockstep": res["lockstep"]["latency_us"]["p99"] < 300,
+        "p99_latency_under_300us_thread": None if rt is None else rt["latency_us"]["p99"] < 300,
+        "zero_deadline_misses_1khz": None if rt is None else rt["deadline_misses"] == 0,
+        # issue 15: no more periods lost (missed or skipped) than the bare sleep loop's late
+        # periods in the same run, per period
+        "lost_periods_within_sleep_floor": None if rt is None else
+        rate(rt["lost_periods"], rt["steps"]) <= rate(floor["late_periods"], floor["periods"]),
+        # not the issue's goal, what explains it: the same floor with the loop's own work per
+        # period (the lockstep loop's time per step) after each wake
+        "lost_periods_within_work_floor": None if rt is None else
+        rate(rt["lost_periods"], rt["steps"]) <= rate(work["late_periods"], work["periods"]),
+        # the two parts of the lost periods, each against the floor at its own threshold: a
+        # deadline miss against the floor's periods late by a whole period, a period the plant
+        # skipped (it could send only half a period late or more) against its periods late by
+        # half a period
+        "misses_within_sleep_floor": None if rt is None else
+        rate(rt["deadline_misses"], rt["steps"])
+        <= rate(floor["late_periods"], floor["periods"]),
+        "skipped_within_half_period_floor": None if rt is None else
+        rate(rt["skipped_periods"], rt["steps"])
+        <= rate(floor["late_half_periods"], floor["periods"]),
+    }
+
+
 def run_bench_loop(hil, config: str, strategy: str = "fsmc", duration_s: float = 60.0,
                    lockstep_duration_s: float = 5.0, profile_n: int = 5000,
                    skip_realtime: bool = False, service_duration_s: float = 10.0) -> dict:
@@ -356,23 +389,6 @@ def run_bench_loop(hil, config: str, strategy: str = "fsmc", duration_s: float =
         from mrhil.rig.bench_rt import run_all  # 1 and 4 corners, python and c, the floors
         res["service_1khz"] = run_all(hil, service_duration_s)
     res["load_average_after"] = [round(v, 2) for v in os.getloadavg()]
-    rt = res.get("realtime_thread")
-    res["goals"] = {
-        "p99_latency_under_300us_lockstep": res["lockstep"]["latency_us"]["p99"] < 300,
-        "p99_latency_under_300us_thread": None if rt is None else rt["latency_us"]["p99"] < 300,
-        "zero_deadline_misses_1khz": None if rt is None else rt["deadline_misses"] == 0,
-        # issue 15: no more periods lost (missed or skipped) than the bare sleep loop's late
-        # periods in the same run, per period
-        "lost_periods_within_sleep_floor": None if rt is None else
-        rt["lost_periods"] / max(rt["steps"], 1)
-        <= rt["sleep_floor_same_run"]["late_periods"]
-        / max(rt["sleep_floor_same_run"]["periods"], 1),
-        # not the issue's goal, what explains it: the same floor with the loop's own work per
-        # period (the lockstep loop's time per step) after each wake
-        "lost_periods_within_work_floor": None if rt is None else
-        rt["lost_periods"] / max(rt["steps"], 1)
-        <= rt["work_floor_same_run"]["late_periods"]
-        / max(rt["work_floor_same_run"]["periods"], 1),
-    }
+    res["goals"] = goals(res)
     res["note"] = note(res)
     return res
