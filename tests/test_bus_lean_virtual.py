@@ -109,3 +109,14 @@ def test_receive_filters_and_timeouts_behave_as_python_cans():
     finally:
         for bus in (tx, rx, plain):
             bus.shutdown()
+
+
+def test_the_in_process_loop_runs_on_the_lean_bus():
+    from mrhil.rig.loop import run_loop
+    from mrhil.service.config import load_hil
+    from mrhil.sim.campaign import Scenario
+    from tests.conftest import CONFIGS
+    hil = load_hil(CONFIGS / "hil_virtual.yaml")
+    run = run_loop(hil, Scenario(strategy="passive", road_kind="bump", seed=1, duration_s=0.05))
+    assert isinstance(run.plant.port.bus, LeanVirtualBus)
+    assert run.plant.n_steps == 50 and run.plant.lockstep_timeouts == 0   # every frame answered
