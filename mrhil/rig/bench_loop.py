@@ -159,19 +159,32 @@ def os_jitter(seconds: float = 3.0) -> dict:
     return {**pct(a), "over_1ms": int((a > 1000).sum())}
 
 
+@contextmanager
+def plant_footing(hil):
+    """Within the block, this thread on the plant thread's footing: SCHED_FIFO at
+    ``plant.realtime_priority`` and ``plant.realtime_cpu`` where granted; released after."""
+    cpu = hil.plant.realtime_cpu
+    g = srt.setup(priority=hil.plant.realtime_priority, lock_memory=False,
+                 cpus=None if cpu is None else [cpu])
+    try:
+        yield
+    finally:
+        srt.release(g)
+
+
+def rate(n: int, of: int) -> float:
+    """``n`` per period of ``of`` periods."""
+    return n / max(of, 1)
+
+
 def sleep_floor(hil, seconds: float) -> dict:
     """The bare sleep loop on the plant thread's footing: absolute 1-period deadlines by
     clock_nanosleep, SCHED_FIFO at ``plant.realtime_priority`` and ``plant.realtime_cpu``
     where granted; ``late_periods``: periods it woke a whole period late or more;
     ``late_half_periods``: half a period or more (the plant's own skip threshold)."""
     period_ns = round(hil.system.control.period_s * 1e9)
-    cpu = hil.plant.realtime_cpu
-    g = srt.setup(priority=hil.plant.realtime_priority, lock_memory=False,
-                 cpus=None if cpu is None else [cpu])
-    try:
+    with plant_footing(hil):
         late = sleep_lateness_ns(seconds, hil.system.control.period_s)
-    finally:
-        srt.release(g)
     return {"periods": len(late), "late_periods": int((late >= period_ns).sum()),
             "late_half_periods": int((late >= period_ns // 2).sum()),
             "late_us": pct(late / 1e3)}
@@ -181,13 +194,8 @@ def work_floor(hil, seconds: float, steps: int) -> dict:
     """:func:`sleep_floor` with ``burn(steps)`` of work after each wake
     (``bench_rt.work_lateness_ns``); ``late_periods``: periods whose work was not done by the
     period's end."""
-    cpu = hil.plant.realtime_cpu
-    g = srt.setup(priority=hil.plant.realtime_priority, lock_memory=False,
-                 cpus=None if cpu is None else [cpu])
-    try:
+    with plant_footing(hil):
         late = work_lateness_ns(seconds, hil.system.control.period_s, steps)
-    finally:
-        srt.release(g)
     return {"periods": len(late), "late_periods": int((late >= 0).sum())}
 
 
@@ -237,12 +245,10 @@ def run_realtime(hil, strategy, duration_s) -> dict:
                                     "before": work[0], "after": work[1],
                                     "late_periods": work_late, "periods": work_n},
             "lost_periods": lost,
-            "lost_ratio_to_floor": round((lost / max(plant.n_steps, 1))
-                                         / max(floor_late / max(floor_n, 1), 1e-9), 2)
+            "lost_ratio_to_floor": round(rate(lost, plant.n_steps) / rate(floor_late, floor_n), 2)
             if floor_late else None,
-            "lost_ratio_to_work_floor": round((lost / max(plant.n_steps, 1))
-                                              / max(work_late / max(work_n, 1), 1e-9), 2)
-            if work_late else None,
+            "lost_ratio_to_work_floor": round(rate(lost, plant.n_steps) / rate(work_late, work_n),
+                                              2) if work_late else None,
             "deadline_misses": plant.deadline_misses,
             "miss_causes": miss_causes(plant, hil.system.control.period_s),
             "guard_early": {c: g.get("early", 0) for c, g in st.get("guards", {}).items()},
@@ -340,9 +346,6 @@ def note(res: dict) -> str:
 def goals(res: dict) -> dict:
     """The benchmark's goals from its document (``realtime_thread`` missing: those None)."""
     rt = res.get("realtime_thread")
-
-    def rate(n, of) -> float:
-        return n / max(of, 1)
     floor = rt and rt["sleep_floor_same_run"]
     work = rt and rt["work_floor_same_run"]
     return {

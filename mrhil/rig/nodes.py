@@ -49,7 +49,7 @@ class DamperNode:
         self.codec = codec
         self.decode = decode or codec.decode   # the straight-line codec's: the same results
         # the lean plant's node: a nominal frame's E2E check by mrhil.wire.e2e_fast (the same
-        # state changes as Channel.feed; tests/test_plant_engines.py)
+        # state changes as Channel.feed; tests/test_damper_node_lean.py)
         self.lean = lean
         self.spec = codec.spec_for(CurrentCommand, corner)
         self.limits = limits
@@ -70,14 +70,10 @@ class DamperNode:
         result: Decoded | Rejection = self.decode(self.spec.frame_id, data)
         if self.lean and self.verifier is None and type(result) is Decoded:
             e2e = nominal(self.channel, result.counter, now_s)
-            if e2e is not None:        # Channel.feed's nominal case, then this method's
+            if e2e is not None:        # Channel.feed's nominal case (accepted, VALID)
                 commit(self.channel, result.counter, now_s, *e2e)
                 self.channel.last = result
-                self.accepted += 1
-                self.off = False
-                self.commanded_a = result.message.current_a
-                self.periods_since_good = 0
-                return result
+                return self._accept(result, True)
         if isinstance(result, Decoded) and self.verifier is not None:
             verdict = self.verifier.verify(self.spec.frame_id, bytes(data), now_s)
             if not verdict.ok and verdict.reason is not None:
@@ -90,13 +86,17 @@ class DamperNode:
         if not res.accepted:
             self.rejected += 1
             return None
+        return self._accept(res.decoded, res.valid)
+
+    def _accept(self, decoded: Decoded, valid: bool) -> Decoded:
+        """An accepted command: the node's latest (``valid``: the channel VALID)."""
         self.accepted += 1
         self.off = False
-        cmd: CurrentCommand = res.decoded.message
+        cmd: CurrentCommand = decoded.message
         self.commanded_a = cmd.current_a
-        if res.valid:
+        if valid:
             self.periods_since_good = 0
-        return res.decoded
+        return decoded
 
     def period(self) -> None:
         """Once per control period (the node's own clock)."""

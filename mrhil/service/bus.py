@@ -93,7 +93,7 @@ class LeanVirtualBus(VirtualBus):
     (docs/full-vehicle.md, "Real time"). Here the copy is one ``Message`` with the data's
     bytes copied (all a deep copy does for a message whose channel is a string) and the
     receive queue, when unbounded, a ``queue.SimpleQueue`` (C), and a receive without filters
-    skips ``BusABC.recv``'s filter loop: 1.6 us.
+    skips ``BusABC.recv``'s filter loop: 1.4 us.
     tests/test_bus_lean_virtual.py checks it against python-can's own."""
 
     def __init__(self, channel: str, receive_own_messages: bool = False, rx_queue_size: int = 0,

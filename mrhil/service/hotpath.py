@@ -17,9 +17,9 @@ the controller's corners, as bytes, plain or authenticated, with
 Anything else returns None and the readable path (``ControllerService._handle``, the
 reference) handles the frame from the start, so every fault path is the reference's own. When
 it takes a frame, it makes the same state changes the reference makes, in the same order,
-written out with the objects' attributes bound once at start-up: the E2E channel's (profile 2
-state and window, by ``mrhil.wire.e2e_fast``, which the rig's damper nodes use too), guard,
-stuck counters, the control step, the consistency monitor
+written out with the objects' attributes bound once at start-up: the E2E channel's profile 2
+state and window (``mrhil.wire.e2e_fast``'s ``nominal`` and ``commit``, which the rig's damper
+nodes use too), guard, stuck counters, the control step, the consistency monitor
 (``ConsistencyMonitor.check``, which stays the one implementation), the limiter, the mode, the
 command (``FastCodec.command_bytes``) and its alive counter; with authentication, first the
 verifier's ``commit`` (verify's own state change) and the freshness file's ``maybe_save``, and
