@@ -1,6 +1,7 @@
 """The benchmark's work floor (mrhil/rig/bench_rt.work_lateness_ns) on a fake clock: a period
 whose work ends after the period is late, one whose wake came whole periods late skips to the
-current period with each period slept through counted late (as the plant does)."""
+current period with each period slept through counted late (as the plant does). Also the
+benchmark's goals and its frame recorder."""
 
 from __future__ import annotations
 
@@ -77,7 +78,7 @@ def test_the_goals_compare_rates_per_period_with_each_floor():
     assert g["lost_periods_within_sleep_floor"] is False         # 36 > 16 of 10000
     assert g["lost_periods_within_work_floor"] is False          # 0.0036 > 4 / 5000
     assert g["misses_within_sleep_floor"] is True                # 12 <= 16
-    assert g["skipped_within_half_period_floor"] is True         # 24 <= 35
+    assert g["skipped_within_sleep_floor"] is False              # 24 > 16
     assert g["zero_deadline_misses_1khz"] is False
     assert g["p99_latency_under_300us_thread"] is True
     g = goals(realtime(misses=0, skipped=5, floor_late=5, floor_half=5, work_late=3))
@@ -93,3 +94,21 @@ def test_without_the_real_time_run_its_goals_are_none():
     g = goals({"lockstep": {"latency_us": {"p99": 350.0}}})
     assert g["p99_latency_under_300us_lockstep"] is False
     assert {k for k, v in g.items() if v is None} == set(g) - {"p99_latency_under_300us_lockstep"}
+
+
+def test_the_recorder_keeps_every_frame_in_order_in_its_arrays_and_past_them():
+    """The benchmark's frame recorder: the first ``capacity`` frames in arrays touched before
+    the run (no allocation in the loop), the rest in a list; ``rows`` gives them all back."""
+    from types import SimpleNamespace
+
+    from mrhil.rig.bench_loop import Recorder
+    frames = [SimpleNamespace(timestamp=1000.0 + i * 1e-3, arbitration_id=0x100 + i % 3,
+                              is_rx=bool(i % 2), data=bytearray(range(i % 9 * 7 % 64)))
+              for i in range(12)]
+    want = [(m.timestamp, m.arbitration_id, m.is_rx, bytes(m.data)) for m in frames]
+    for capacity in (0, 5, 12, 50):
+        rec = Recorder(capacity)
+        for m in frames:
+            rec.on_message_received(m)
+        assert rec.rows == want
+        assert rec.n == min(capacity, 12) and len(rec.more) == 12 - rec.n

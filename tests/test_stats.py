@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from mrhil.service.stats import Percentiles, sorted_percentile, summarise
+from mrhil.service.stats import Percentiles, Samples, sorted_percentile, summarise, touched_zeros
 
 
 @pytest.mark.parametrize("n", [1, 2, 3, 7, 100, 101, 2048, 20000])
@@ -28,3 +28,32 @@ def test_summarise_and_the_ring():
         ring.add(float(v))
     # the last 10 samples (16..25), every sample counted
     assert ring.summary() == {"p50": 20.5, "p99": 24.9, "max": 25.0, "n": 25}
+
+
+def _minor_faults_writing(a: np.ndarray) -> int:
+    import resource
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    a.reshape(-1)[::512] = 1.0          # one write per 4 KiB page
+    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before
+
+
+def test_touched_zeros_takes_its_pages_up_front_where_np_zeros_faults_them_in_the_loop():
+    n = 8 << 20 >> 3                    # 8 MiB of float64: 2048 pages
+    lazy = np.zeros(n)
+    assert _minor_faults_writing(lazy) >= 256      # calloc: mapped on first write
+    ready = touched_zeros(n)
+    assert ready.shape == (n,) and not ready.any()
+    assert _minor_faults_writing(ready) <= 16
+    assert touched_zeros((3, 4), np.int64).dtype == np.int64
+
+
+def test_samples_grow_past_their_capacity_and_read_like_a_list():
+    s = Samples(4)
+    ref = []
+    for v in np.linspace(0.0, 50.0, 11):
+        s.append(float(v))
+        ref.append(float(v))
+    assert len(s) == 11 and list(s) == ref and bool(s)
+    assert np.array_equal(np.asarray(s), ref) and np.array_equal(s.values(), ref)
+    assert summarise(s) == summarise(ref)
+    assert not Samples(8) and summarise(Samples(8))["n"] == 0

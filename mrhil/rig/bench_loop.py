@@ -34,8 +34,6 @@ from __future__ import annotations
 import gc
 import os
 import platform
-import queue
-import threading
 import time
 from contextlib import contextmanager
 
@@ -44,25 +42,55 @@ import numpy as np
 from mrhil.rig.bench_rt import burn_steps, sleep_lateness_ns, work_lateness_ns
 from mrhil.rig.loop import run_loop
 from mrhil.service import realtime as srt
-from mrhil.service.bus import CanPort, open_virtual_bus, private_channel
 from mrhil.service.config import make_codec
-from mrhil.service.core import ControllerService
 from mrhil.service.stats import summarise as pct
+from mrhil.service.stats import touched_zeros
 from mrhil.sim.campaign import Scenario
 from mrhil.wire.codec import Decoded
 from mrhil.wire.crc import p02_counter
-from mrhil.wire.e2e import Receiver, Sender
-from mrhil.wire.messages import ControllerMode, CurrentCommand, SensorFrame
+from mrhil.wire.messages import CurrentCommand, SensorFrame
 
 
 class Recorder:
-    """A CanPort log writer that keeps (timestamp, id, is_rx, data) in memory."""
+    """A CanPort log writer that keeps (timestamp, id, is_rx, data) of every frame (``rows``).
 
-    def __init__(self):
-        self.rows: list[tuple] = []
+    The first ``capacity`` frames go into arrays allocated and touched before the run, so
+    recording allocates nothing in the loop: a list of tuples takes new memory every period,
+    and on the rig's VM the page faults of that memory stalled the plant's thread by
+    0.5-5 ms and cost it periods (docs/full-vehicle.md, "Page faults in the loop"). Frames
+    past ``capacity`` go to a list."""
+    STRIDE = 64                      # bytes kept per frame: a CAN FD frame's payload
+
+    def __init__(self, capacity: int = 0):
+        self.capacity = capacity
+        self.n = 0
+        self.ts = touched_zeros(capacity)
+        self.ids = touched_zeros(capacity, np.int64)
+        self.rx = touched_zeros(capacity, np.bool_)
+        self.size = touched_zeros(capacity, np.int64)
+        self.data = touched_zeros(capacity * self.STRIDE, np.uint8)
+        self.mem = memoryview(self.data)
+        self.more: list[tuple] = []
 
     def on_message_received(self, msg) -> None:
-        self.rows.append((msg.timestamp, msg.arbitration_id, msg.is_rx, bytes(msg.data)))
+        i = self.n
+        if i < self.capacity:
+            d = msg.data
+            self.ts[i] = msg.timestamp
+            self.ids[i] = msg.arbitration_id
+            self.rx[i] = msg.is_rx
+            self.size[i] = len(d)
+            o = i * self.STRIDE
+            self.mem[o:o + len(d)] = d
+            self.n = i + 1
+        else:
+            self.more.append((msg.timestamp, msg.arbitration_id, msg.is_rx, bytes(msg.data)))
+
+    @property
+    def rows(self) -> list[tuple]:
+        s, raw = self.STRIDE, self.data.tobytes()
+        return [(float(self.ts[i]), int(self.ids[i]), bool(self.rx[i]),
+                 raw[i * s:i * s + int(self.size[i])]) for i in range(self.n)] + self.more
 
     def stop(self) -> None:
         pass
@@ -116,7 +144,9 @@ def bus_latency_us(rows, codec) -> tuple[list[float], int]:
 def _timed_run(hil, strategy, duration_s, clock):
     """One loop run with the plant's frames recorded and the GC watched; -> (run, rows, gc, s)."""
     sc = Scenario(strategy=strategy, road_kind="random", seed=1, duration_s=duration_s)
-    rec = Recorder()
+    periods = round(duration_s / hil.system.control.period_s)
+    # each period a sensor frame and a command per corner; status frames and margin besides
+    rec = Recorder(periods * (2 * len(hil.plant.corners) + 1) + 10_000)
     gcw = GcWatch()
     wall: list[float] = []
 
@@ -216,6 +246,20 @@ def miss_causes(plant, period_s: float) -> dict:
     return out
 
 
+def cpu_per_period(run, periods: int, lockstep_step_us: float) -> dict:
+    """CPU time per period of the plant thread (``PlantSim.realtime_cpu_s``) and of the
+    controller thread (its ``realtime_stop`` event), against the lockstep loop's wall time per
+    step (both halves of the same work in one thread)."""
+    stop = [e for e in run.events if e.get("event") == "realtime_stop"]
+    plant_us = 1e6 * (run.plant.realtime_cpu_s or 0.0) / max(periods, 1)
+    ctl_us = 1e6 * stop[-1]["cpu_s"] / max(stop[-1]["ticks"], 1) if stop else None
+    both = None if ctl_us is None else plant_us + ctl_us
+    return {"plant": round(plant_us, 1), "controller": None if ctl_us is None else
+            round(ctl_us, 1), "both": None if both is None else round(both, 1),
+            "lockstep_step_wall": round(lockstep_step_us, 1),
+            "ratio_to_lockstep": None if both is None else round(both / lockstep_step_us, 2)}
+
+
 def run_realtime(hil, strategy, duration_s) -> dict:
     """The real-time loop, with the bare sleep loop for half its duration just before and
     just after it (the same run's floor, on the plant thread's footing)."""
@@ -235,7 +279,9 @@ def run_realtime(hil, strategy, duration_s) -> dict:
     floor_late = sum(f["late_periods"] for f in floor)
     floor_n = sum(f["periods"] for f in floor)
     lost = plant.deadline_misses + plant.skipped_periods
-    return {"duration_s": duration_s, "steps": plant.n_steps, "wall_s": round(wall, 3),
+    counted = plant.n_steps - plant.run_in_periods
+    return {"duration_s": duration_s, "steps": plant.n_steps, "periods_counted": counted,
+            "wall_s": round(wall, 3),
             "os_wakeup_late_us": jitter,
             "sleep_floor_same_run": {"before": floor[0], "after": floor[1],
                                      "late_periods": floor_late, "periods": floor_n,
@@ -245,14 +291,20 @@ def run_realtime(hil, strategy, duration_s) -> dict:
                                     "before": work[0], "after": work[1],
                                     "late_periods": work_late, "periods": work_n},
             "lost_periods": lost,
-            "lost_ratio_to_floor": round(rate(lost, plant.n_steps) / rate(floor_late, floor_n), 2)
+            "lost_ratio_to_floor": round(rate(lost, counted) / rate(floor_late, floor_n), 2)
             if floor_late else None,
-            "lost_ratio_to_work_floor": round(rate(lost, plant.n_steps) / rate(work_late, work_n),
+            "lost_ratio_to_work_floor": round(rate(lost, counted) / rate(work_late, work_n),
                                               2) if work_late else None,
+            "cpu_us_per_period": cpu_per_period(run, plant.n_steps, work_us),
             "deadline_misses": plant.deadline_misses,
             "miss_causes": miss_causes(plant, hil.system.control.period_s),
             "guard_early": {c: g.get("early", 0) for c, g in st.get("guards", {}).items()},
             "skipped_periods": plant.skipped_periods,
+            # the wakes that skipped periods (a whole period late or more), ms, the longest 20
+            "skipped_wakes_late_ms": sorted(round(w / 1e6, 2) for _k, _n, w, _l in plant.skips)[-20:],
+            "run_in_lost": plant.run_in_lost,
+            "rephased_periods": len(plant.shifts),
+            "schedule_shift_ms": round(plant.schedule_shift_ns / 1e6, 3),
             "late_commands_over_1ms": int((lat_a > 1000.0).sum()),
             "latency_us": pct(lat), "plant_roundtrip_us": pct(plant.latency_us),
             "controller_step_us": st["step_us"],
@@ -261,115 +313,31 @@ def run_realtime(hil, strategy, duration_s) -> dict:
             "e2e_at_controller": st["e2e"]}
 
 
-def _time(fn, n):
-    out = np.empty(n)
-    for i in range(n):
-        t = time.perf_counter_ns()
-        fn(i)
-        out[i] = (time.perf_counter_ns() - t) / 1e3
-    return pct(out)
-
-
-def profile_parts(hil, strategy, n) -> dict:
-    """The parts of one step, each timed alone (microseconds)."""
-    codec = make_codec(hil.can)
-    sender = Sender(codec)
-    frames = [sender.encode(SensorFrame(0, 0.1 * np.sin(i / 50), 1.0 * np.cos(i / 30),
-                                        0.001 * np.sin(i / 70), 0.5)) for i in range(n)]
-    out = {}
-    s2 = Sender(codec)
-    out["sensor_encode"] = _time(lambda i: s2.encode(SensorFrame(0, 0.1, 1.0, 0.001, 0.5)), n)
-    cmd = CurrentCommand(0, 0.5, ControllerMode.FSMC, 3)
-    out["command_encode"] = _time(lambda i: s2.encode(cmd), n)
-    rx = Receiver(codec, hil.can.e2e, control_period_s=hil.system.control.period_s,
-                  names=[codec.spec_for(SensorFrame, 0).name])
-    out["e2e_receive_decode"] = _time(lambda i: rx.feed(frames[i].can_id, frames[i].data,
-                                                        i * 0.001), n)
-    ch = private_channel("prof")
-    pa, pb = CanPort(open_virtual_bus(ch)), CanPort(open_virtual_bus(ch))
-    out["python_can_message_build"] = _time(lambda i: pa.to_message(frames[i]), n)
-    out["virtual_bus_send"] = _time(lambda i: pa.send(frames[i]), n)
-    out["virtual_bus_recv"] = _time(lambda i: pb.recv(0.0), n)
-    svc = ControllerService(hil, codec=codec, strategy=strategy)
-    # the service's whole handle (decode, E2E, plausibility, controller step, limits, encode)
-    out["service_handle"] = _time(lambda i: svc.handle(frames[i].can_id, frames[i].data,
-                                                       i * 0.001), n)
-    out["controller_step_inside_handle"] = svc.step_us.summary()
-    out["service_tick"] = _time(lambda i: svc.tick(n * 0.001 + i * 0.001), n)
-    pa.close()
-    pb.close()
-    # a thread hand-off: the time from put() in one thread to get() returning in another
-    q1: queue.Queue = queue.Queue()
-    q2: queue.Queue = queue.Queue()
-    hand = []
-
-    def echo():
-        while True:
-            item = q1.get()
-            if item is None:
-                return
-            q2.put(time.perf_counter())
-
-    th = threading.Thread(target=echo, daemon=True)
-    th.start()
-    for _ in range(min(n, 2000)):
-        t = time.perf_counter()
-        q1.put(t)
-        t_back = q2.get()
-        hand.append((t_back - t) * 1e6)
-        time.sleep(0.0002)
-    q1.put(None)
-    th.join(2)
-    out["thread_handoff"] = pct(hand)
-    return out
-
-
-def note(res: dict) -> str:
-    p = res.get("profile", {})
-    if not p:
-        return ""
-    get = lambda k: p[k]["p50"]  # noqa: E731
-    one_way_bus = get("virtual_bus_send") + get("virtual_bus_recv")
-    return (f"per step (p50): sensor encode {get('sensor_encode')} us, virtual bus send+recv "
-            f"{one_way_bus:.1f} us per frame (python-can deep-copies every message and passes it "
-            f"through a queue.Queue), the service's handle {get('service_handle')} us of which "
-            f"the controller step is {p['controller_step_inside_handle']['p50']} us and E2E "
-            f"receive+decode {get('e2e_receive_decode')} us; command encode "
-            f"{get('command_encode')} us. With the controller in a thread each frame also costs "
-            f"a thread hand-off ({p['thread_handoff']['p50']} us p50, "
-            f"{p['thread_handoff']['p99']} us p99: GIL and scheduler); the tail (p99, max) is "
-            f"scheduling on a shared 2-core machine and garbage collection "
-            f"(pauses p50 {res['lockstep']['gc_pauses_us']['p50']} us, max "
-            f"{res['lockstep']['gc_pauses_us']['max']} us).")
-
-
 def goals(res: dict) -> dict:
     """The benchmark's goals from its document (``realtime_thread`` missing: those None)."""
     rt = res.get("realtime_thread")
     floor = rt and rt["sleep_floor_same_run"]
     work = rt and rt["work_floor_same_run"]
+    counted = rt and rt.get("periods_counted", rt["steps"])
     return {
         "p99_latency_under_300us_lockstep": res["lockstep"]["latency_us"]["p99"] < 300,
         "p99_latency_under_300us_thread": None if rt is None else rt["latency_us"]["p99"] < 300,
         "zero_deadline_misses_1khz": None if rt is None else rt["deadline_misses"] == 0,
         # issue 15: no more periods lost (missed or skipped) than the bare sleep loop's late
-        # periods in the same run, per period
+        # periods in the same run, per period (the run-in apart: ``periods_counted``)
         "lost_periods_within_sleep_floor": None if rt is None else
-        rate(rt["lost_periods"], rt["steps"]) <= rate(floor["late_periods"], floor["periods"]),
+        rate(rt["lost_periods"], counted) <= rate(floor["late_periods"], floor["periods"]),
         # not the issue's goal, what explains it: the same floor with the loop's own work per
         # period (the lockstep loop's time per step) after each wake
         "lost_periods_within_work_floor": None if rt is None else
-        rate(rt["lost_periods"], rt["steps"]) <= rate(work["late_periods"], work["periods"]),
-        # the two parts of the lost periods, each against the floor at its own threshold: a
-        # deadline miss against the floor's periods late by a whole period, a period the plant
-        # skipped (it could send only half a period late or more) against its periods late by
-        # half a period
+        rate(rt["lost_periods"], counted) <= rate(work["late_periods"], work["periods"]),
+        # the two parts of the lost periods, each against the floor's periods late by a whole
+        # period: deadline misses (the controller's answers), skipped periods (the plant's
+        # own wakes a whole period late, the floor's threshold)
         "misses_within_sleep_floor": None if rt is None else
-        rate(rt["deadline_misses"], rt["steps"])
-        <= rate(floor["late_periods"], floor["periods"]),
-        "skipped_within_half_period_floor": None if rt is None else
-        rate(rt["skipped_periods"], rt["steps"])
-        <= rate(floor["late_half_periods"], floor["periods"]),
+        rate(rt["deadline_misses"], counted) <= rate(floor["late_periods"], floor["periods"]),
+        "skipped_within_sleep_floor": None if rt is None else
+        rate(rt["skipped_periods"], counted) <= rate(floor["late_periods"], floor["periods"]),
     }
 
 
@@ -387,6 +355,7 @@ def run_bench_loop(hil, config: str, strategy: str = "fsmc", duration_s: float =
     res["lockstep"] = run_lockstep(hil, strategy, lockstep_duration_s)
     if not skip_realtime:
         res["realtime_thread"] = run_realtime(hil, strategy, duration_s)
+    from mrhil.rig.bench_profile import note, profile_parts
     res["profile"] = profile_parts(hil, strategy, profile_n)
     if not skip_realtime:
         from mrhil.rig.bench_rt import run_all  # 1 and 4 corners, python and c, the floors

@@ -44,8 +44,6 @@ import threading
 import time
 from dataclasses import replace
 
-import numpy as np
-
 from mrhil.errors import ConfigError
 from mrhil.rig import bench_rt
 from mrhil.rig.bench_player import CommandFollowingPlayer
@@ -54,7 +52,7 @@ from mrhil.rig.netns import DEFAULT_GROUP, netns_command, netns_problem
 from mrhil.service import realtime as rt
 from mrhil.service.bus import open_bus
 from mrhil.service.config import load_hil, make_codec
-from mrhil.service.stats import summarise
+from mrhil.service.stats import summarise, touched_zeros
 from mrhil.wire.crc import p02_counter
 from mrhil.wire.messages import SensorFrame
 
@@ -80,12 +78,12 @@ def _child_service(config: str, corners: list[int], engine: str, warmup_s: float
     hil = mcast_hil(load_hil(config), corners, engine)
     app = ControllerApp(hil, log=bench_rt._NullLog())
     handle = app.service.handle
-    h_us = np.zeros(2_000_000)
+    h_us = touched_zeros(2_000_000)
     state = {"n": 0, "first": None, "warm_n": None, "pending": -1}
     clock = time.perf_counter_ns
     warm_ns = round(warmup_s * 1e9)
     # per handled frame: id, counter, kernel receive stamp, wall time its answer was sent
-    rec = np.zeros((len(h_us), 4))
+    rec = touched_zeros((len(h_us), 4))
     recv, send, wall, last = app.port.recv, app._send, time.time, [0.0]
 
     def recv_stamped(timeout):

@@ -36,7 +36,7 @@ from mrhil.service import realtime as rt
 from mrhil.service.app import ControllerApp, JsonLog
 from mrhil.service.bus import open_virtual_bus, private_channel
 from mrhil.service.config import make_codec
-from mrhil.service.stats import summarise
+from mrhil.service.stats import summarise, touched_zeros
 from mrhil.wire.crc import p02_counter
 from mrhil.wire.e2e import Sender
 from mrhil.wire.messages import CurrentCommand, SensorFrame
@@ -145,7 +145,7 @@ def service_run(hil, corners, engine, duration_s) -> dict:
     node = open_virtual_bus(ch, fd=hil.can.kind == "fd")
     app = ControllerApp(hil, bus=svc_bus, log=_NullLog())
     handle = app.service.handle
-    h_us = np.zeros(n * len(corners) + 100)
+    h_us = touched_zeros(n * len(corners) + 100)
     count = [0]
     clock = time.perf_counter_ns
 

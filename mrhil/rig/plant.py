@@ -38,6 +38,7 @@ from mrhil.rig.nodes import DamperNode, NodeCrypto, NodeLimits
 from mrhil.service import realtime as rt
 from mrhil.service.bus import CanPort
 from mrhil.service.config import HilConfig, make_codec
+from mrhil.service.stats import Samples
 from mrhil.sim import plant_step
 from mrhil.sim.offline import make_plant
 from mrhil.sim.record import RunRecord
@@ -141,10 +142,15 @@ class PlantSim:
         self.mutate = mutate            # fault injection hook: (k, frame) -> list[Frame]
         self.sent_counter: dict[int, int] = {}
         self.sent_at: dict[int, float] = {}
-        self.latency_us: list[float] = []
+        self.latency_us = self._latency_store()
         self.deadline_misses = 0
         self.misses: list[tuple[int, int, int, int]] = []   # realtime: plant_clock.note_miss
         self.skipped_periods = 0       # realtime: periods this plant itself was too late to send
+        self.skips: list[tuple[int, int, int, int]] = []   # realtime: plant_clock.note_skip
+        self.shifts: list[tuple[int, int, int]] = []      # realtime: plant_clock.note_shift
+        self.schedule_shift_ns = 0     # realtime: how far the schedule moved (late sends)
+        self.run_in_lost = 0           # realtime: periods lost in the run-in (plant_clock)
+        self.run_in_periods = 0        # realtime: the run-in's length, periods
         self.lockstep_timeouts = 0
         self.commands_rejected = 0
         self.frames_sent = 0
@@ -152,6 +158,7 @@ class PlantSim:
         self.progress = None           # optional (step, n_steps) callback, every 100 steps
         self.wall_clock = False        # the damper nodes' clock: simulation time (lockstep) or wall
         self.realtime_granted: dict | None = None   # run_realtime: what the kernel granted
+        self.realtime_cpu_s: float | None = None     # run_realtime: this thread's CPU time
         self._k = 0
 
     # -- the nodes' life cycle (fault runs) ---------------------------------------------
@@ -332,6 +339,11 @@ class PlantSim:
                 self.take_commands(timeout, k)
             self.advance(k)
 
+    def _latency_store(self):
+        """Where the answers' round trips go: one per corner per period, allocated before the
+        clock starts (``stats.Samples``; up to 2^20 up front, then doubling)."""
+        return Samples(min(self.n_steps * len(self.corners), 1 << 20))
+
     def run_realtime(self) -> None:
         """The wall-clock driver (mrhil/rig/plant_clock.py: answers judged by their time on
         the bus), with timer slack 1 ns and SCHED_FIFO at ``plant.realtime_priority`` where
@@ -342,9 +354,11 @@ class PlantSim:
         g = rt.setup(priority=self.hil.plant.realtime_priority, lock_memory=False,
                      cpus=None if cpu is None else [cpu])
         self.realtime_granted = g.as_dict()
+        cpu0 = time.thread_time()
         try:
             plant_clock.run(self)
         finally:
+            self.realtime_cpu_s = time.thread_time() - cpu0
             rt.release(g)
 
     def records(self) -> dict[int, RunRecord]:
@@ -361,6 +375,9 @@ class PlantSim:
                                "max": round(float(lat.max()), 1)},
                 "deadline_misses": self.deadline_misses,
                 "skipped_periods": self.skipped_periods,
+                "run_in_lost": self.run_in_lost,
+                "rephased_periods": len(self.shifts),
+                "schedule_shift_ms": round(self.schedule_shift_ns / 1e6, 3),
                 "lockstep_timeouts": self.lockstep_timeouts,
                 "frames_sent": self.frames_sent,
                 "commands_rejected": self.commands_rejected,

@@ -15,9 +15,16 @@ the next frame, the frames that waited are taken too (a thread that woke late fo
 judges them by their stamps); a corner still without an answer is a deadline miss of period k
 (``deadline_misses`` counts periods), and a frame stamped after the deadline is held for the
 next period, so the physics never uses a command that came late. A period the plant itself
-woke a whole period late or more (the machine held it up), or could send in only half a period
-late or more, is skipped: the physics advances on the last command, no frame is sent
-(``skipped_periods``). Each miss is noted (:func:`note_miss`) for mrhil/rig/bench_loop.py.
+woke a whole period late or more (the machine held it up) is skipped: the physics advances on
+the last command, no frame is sent (``skipped_periods``); the bare sleep loop, the floor of
+mrhil/rig/bench_loop.py, counts the same wakes as late. A period it could send in only
+``REPHASE_PERIODS`` late or more, but less than a whole period, is sent late and the schedule
+moves with it (``schedule_shift_ns``): the service's second-sender guard takes a frame more than
+half a period late as the sensor's new slot, so the next frame a period after it is used,
+where on the old schedule it would come "early" and go unanswered. The plant's time then runs
+behind the wall clock by the total shift (milliseconds in a minute on the rig's VM). The first
+``RUN_IN_S`` of a run are its run-in, counted apart (``run_in_lost``). Each miss, skip and shift
+is noted (:func:`note_miss`, :func:`note_skip`, :func:`note_shift`) for mrhil/rig/bench_loop.py.
 """
 
 from __future__ import annotations
@@ -85,6 +92,9 @@ def run(plant) -> None:
     waiting: set | None = None      # the last frame's answers still due (None: advanced)
     prepared = None                 # sample k, encoded
     sent_late = back_late = 0
+    rephase = round(REPHASE_PERIODS * period)
+    run_in = plant.run_in_periods = min(round(RUN_IN_S / plant.dt), n_steps)
+    counting = run_in == 0
     while k < n_steps:
         if plant.progress is not None and k - shown >= 100:
             plant.progress(k, n_steps)
@@ -99,28 +109,35 @@ def run(plant) -> None:
                 note_miss(plant, k - 1, len(waiting), sent_late, back_late)
             plant.advance(k - 1)
             waiting = prepared = None
+        if not counting and k >= run_in:    # the run-in's losses apart (set-up, not the loop)
+            counting = True
+            plant.run_in_lost = plant.deadline_misses + plant.skipped_periods
+            plant.deadline_misses = plant.skipped_periods = 0
+            plant.misses.clear()
+            plant.skips.clear()
         if late >= period:
             # this thread was held up past whole periods (the machine, not the controller):
             # the sensor node missed those samples; the physics keeps real time on the last
             # command. Sending them now, back to back, would flood the controller and never
             # catch up.
             n = min(late // period, n_steps - k)
+            note_skip(plant, k, n, late, late)
             for j in range(n):
                 plant.advance(k + j)
             plant.skipped_periods += n
             k += n
             prepared = None
             continue
-        if mono() - t_k >= period // 2:
-            # half a period late by now (the wake, or the last period's work after a miss):
-            # a sensor node on its own timer would have sent at t_k; sent now, the frame would
-            # put the next one less than 3/4 period after it, which the service does not use,
-            # and the one after that too (a cascade of misses from one stall). Skipped instead.
-            plant.advance(k)
-            plant.skipped_periods += 1
-            k += 1
-            prepared = None
-            continue
+        late_now = mono() - t_k
+        if late_now >= rephase:
+            # REPHASE_PERIODS late or more by now (the wake, or the last period's work after a
+            # miss): the service's guard will take this frame's arrival as the sensor's new
+            # slot (a frame more than half a period late: service/guards.py next_slot), so the
+            # schedule moves with it, t_k and every later slot by the lateness; kept, the next
+            # frame would come less than 3/4 period after this one and go unused
+            note_shift(plant, k, late, late_now)
+            t0 += late_now
+            t_k += late_now
         plant._k = k
         plant.transmit(prepared if prepared is not None else plant.prepare_sensors(k))
         sent_late = mono() - t_k
@@ -142,6 +159,13 @@ def run(plant) -> None:
 
 
 MAX_MISSES_NOTED = 100_000
+# a frame this many periods late moves the plant's schedule: below the guard's slack (half a
+# period: a frame later than that is the sensor's new slot), less the send's own jitter
+REPHASE_PERIODS = 0.4
+# the first periods of a run: the controller's E2E state machines start up on the readable
+# path and the interpreter's paths are cold (the first period's frames took the service
+# ~1 ms); their lost periods are ``run_in_lost``, not ``deadline_misses``/``skipped_periods``
+RUN_IN_S = 0.1
 
 
 def note_miss(plant, k: int, unanswered: int, sent_late_ns: int, back_late_ns: int) -> None:
@@ -150,6 +174,23 @@ def note_miss(plant, k: int, unanswered: int, sent_late_ns: int, back_late_ns: i
     mrhil/rig/bench_loop.py attributes them (``miss_causes``)."""
     if len(plant.misses) < MAX_MISSES_NOTED:
         plant.misses.append((k, unanswered, sent_late_ns, back_late_ns))
+
+
+def note_shift(plant, k: int, wake_late_ns: int, late_ns: int) -> None:
+    """Period ``k`` sent late and the schedule moved by ``late_ns`` (``plant.shifts``:
+    (period, how late the plant woke, the shift; ns); ``plant.schedule_shift_ns``, the
+    total: how far the plant's time fell behind the wall clock)."""
+    plant.schedule_shift_ns += late_ns
+    if len(plant.shifts) < MAX_MISSES_NOTED:
+        plant.shifts.append((k, wake_late_ns, late_ns))
+
+
+def note_skip(plant, k: int, n: int, wake_late_ns: int, late_ns: int) -> None:
+    """``n`` skipped periods from ``k`` in ``plant.skips``: (period, periods, how late after
+    t_k the plant woke, how late it was when it decided; ns). mrhil/rig/bench_loop.py
+    attributes them (``skip_causes``)."""
+    if len(plant.skips) < MAX_MISSES_NOTED:
+        plant.skips.append((k, n, wake_late_ns, late_ns))
 
 
 @contextmanager

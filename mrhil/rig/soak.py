@@ -69,9 +69,8 @@ class SoakPlant(PlantSim):
     """The plant without per-step records (memory must show the loop, not the recording)."""
     engine = "reference"    # its own record-free step (the fast steps keep a record)
 
-    def __init__(self, *a, **kw):
-        super().__init__(*a, **kw)
-        self.latency_us = Histogram()
+    def _latency_store(self):
+        return Histogram()
 
     def advance(self, k: int) -> None:
         for cp in self.corners.values():

@@ -220,6 +220,8 @@ def serve_loop(app: Any, duration_s: float | None, opts: RealtimeOptions | None 
     handled per wake-up; the frames waiting when a deadline comes are handled before its
     tick. Returns the loop's figures (also logged as ``realtime_stop``)."""
     import threading
+
+    from mrhil.service.stats import Percentiles, summarise
     opts = opts or RealtimeOptions()
     main = threading.current_thread() is threading.main_thread()
     sched = opts.scheduling if opts.scheduling is not None else main
@@ -248,15 +250,14 @@ def serve_loop(app: Any, duration_s: float | None, opts: RealtimeOptions | None 
     next_ns = t_start = mono()
     cpu0 = time.thread_time()
     ticks = missed = 0
-    late_us: list[float] = []
+    late_us = Percentiles(200_000)     # the last 200 000 ticks' lateness, allocated up front
     try:
         while not stop.is_set():
             now = mono()
             if t_end is not None and now >= t_end:
                 break
             if now >= next_ns:
-                if len(late_us) < 200_000:
-                    late_us.append((now - next_ns) / 1e3)
+                late_us.add((now - next_ns) / 1e3)
                 # the frames that arrived before the tick first, at their receive stamps: so
                 # the watchdog does not take this loop's stall for the sensors', and a frame
                 # is not handled after the tick at the tick's time (the arrival clock never
@@ -282,9 +283,8 @@ def serve_loop(app: Any, duration_s: float | None, opts: RealtimeOptions | None 
         wall_s = (mono() - t_start) / 1e9
         gcp.stop()
         release(g)
-    from mrhil.service.stats import summarise
     res = {"event": "realtime_stop", "ticks": ticks, "missed_periods": missed,
            "cpu_s": round(cpu_s, 4), "wall_s": round(wall_s, 4), "granted": g.as_dict(),
-           "tick_late_us": summarise(late_us), "gc_pauses_us": summarise(gcp.pauses_us)}
+           "tick_late_us": late_us.summary(), "gc_pauses_us": summarise(gcp.pauses_us)}
     app.log.write(res)
     return res

@@ -9,6 +9,8 @@ import numpy as np
 
 def summarise(values: Iterable[float] | np.ndarray, digits: int = 1) -> dict:
     """p50, p99 and max of ``values`` (rounded), and their count; None for an empty set."""
+    if isinstance(values, Samples):
+        values = values.values()
     x = np.asarray(values if isinstance(values, np.ndarray) else list(values), dtype=float)
     if x.size == 0:
         return {"p50": None, "p99": None, "max": None, "n": 0}
@@ -31,11 +33,52 @@ def sorted_percentile(s: np.ndarray, q: float) -> float:
     return b - d * (1.0 - t) if t >= 0.5 else a + d * t
 
 
+def touched_zeros(shape, dtype=float) -> np.ndarray:
+    """Zeros with every page written now, for storage a real-time loop fills. ``np.zeros``
+    takes fresh pages from the kernel that are mapped on their first write: in the loop that
+    is a page fault per page, and on a virtual machine a fault the host may take a long time
+    to serve (on the rig's VM, bursts of them stalled the loop by 0.5-5 ms:
+    docs/full-vehicle.md, "Page faults in the loop")."""
+    a = np.empty(shape, dtype)
+    a.fill(0)
+    return a
+
+
+class Samples:
+    """A sequence of floats appended in a loop, in an array allocated and touched up front
+    (``capacity``; past it the array doubles, with a copy): appending allocates nothing, where
+    a list of floats takes new memory all along. ``len``, iteration, ``np.asarray`` and
+    :func:`summarise` see the samples appended so far."""
+
+    def __init__(self, capacity: int = 1024):
+        self.buf = touched_zeros(max(int(capacity), 1))
+        self.n = 0
+
+    def append(self, value: float) -> None:
+        if self.n == len(self.buf):
+            self.buf = np.concatenate([self.buf, touched_zeros(len(self.buf))])
+        self.buf[self.n] = value
+        self.n += 1
+
+    def values(self) -> np.ndarray:
+        return self.buf[:self.n]
+
+    def __len__(self) -> int:
+        return self.n
+
+    def __iter__(self):
+        return iter(self.values().tolist())
+
+    def __array__(self, dtype=None, copy=None) -> np.ndarray:
+        v = self.values()
+        return v.astype(dtype) if dtype is not None else v.copy()
+
+
 class Percentiles:
     """A bounded ring of samples (microseconds) with p50/p99/max; ``n`` counts every sample."""
 
     def __init__(self, size: int = 20000):
-        self.buf = np.zeros(size)
+        self.buf = touched_zeros(size)
         self.n = 0
         self.size = size
 

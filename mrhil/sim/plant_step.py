@@ -35,6 +35,7 @@ from mrhil.errors import ConfigError
 from mrhil.models.damper_solve import solve_corner
 from mrhil.models.full_car import FullCar
 from mrhil.models.quarter_car import QuarterCar
+from mrhil.service.stats import touched_zeros
 from mrhil.sim.full_fast import FlatForceSolver
 
 ENGINES = ("auto", "c", "python", "reference")
@@ -146,7 +147,7 @@ class FullStepC:
         self._g = np.ascontiguousarray(car.gz, dtype=float)
         self._road = np.ascontiguousarray(road, dtype=float)
         n = len(road) - 1
-        self.rec = np.zeros((n, FULL_ROW))
+        self.rec = touched_zeros((n, FULL_ROW))      # filled in the loop: no page faults there
         self._ctx = ctypes.create_string_buffer(lib.fc_ctx_size())
         self._ctx_p = ctypes.addressof(self._ctx)
         u0 = np.ascontiguousarray(car._u, dtype=float)
@@ -262,7 +263,7 @@ class QuarterStepC:
                                1.0 if d is not None else 0.0] + dvals
                             + [plant.coil.alpha, 0.0, 0.0], dtype=float)
         self._road = np.ascontiguousarray(road, dtype=float)
-        self.rec = np.zeros((len(self._road) - 1, 9))
+        self.rec = touched_zeros((len(self._road) - 1, 9))
         self._ctx = ctypes.create_string_buffer(lib.qc_ctx_size())
         self._ctx_p = ctypes.addressof(self._ctx)
         lib.qc_init(self._ctx_p, self._qp.ctypes.data, self._road.ctypes.data,
