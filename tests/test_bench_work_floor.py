@@ -112,3 +112,25 @@ def test_the_recorder_keeps_every_frame_in_order_in_its_arrays_and_past_them():
             rec.on_message_received(m)
         assert rec.rows == want
         assert rec.n == min(capacity, 12) and len(rec.more) == 12 - rec.n
+
+
+def test_the_concurrent_floor_runs_beside_the_block_and_matches_losses_to_its_stalls():
+    """bench_floor: the bare sleep loop as its own process during the block (0.3 s here), its
+    periods and late wakes read back after; a loss counts as the machine's when it came during
+    one of the floor's stalls or within two periods after it."""
+    import time
+
+    from mrhil.rig.bench_floor import concurrent_floor, with_floor_stall
+    from mrhil.service.config import load_hil
+    from tests.conftest import CONFIGS
+    hil = load_hil(CONFIGS / "hil_full.yaml")
+    with concurrent_floor(hil, 0.3) as during:
+        time.sleep(0.1)
+    assert "refused" not in during
+    assert during["periods"] == 300
+    assert 0 <= during["late_periods"] <= during["late_half_periods"] <= 300
+    assert len(during["stalls_ns"]) == during["late_half_periods"]
+    p = 1_000_000
+    stalls = [(10 * p, 12 * p), (50 * p, 51 * p)]
+    assert with_floor_stall([9 * p, 11 * p, 14 * p, 14 * p + 1, 30 * p, 53 * p], stalls, p) == 4
+    assert with_floor_stall([], stalls, p) == 0 and with_floor_stall([5 * p], [], p) == 0

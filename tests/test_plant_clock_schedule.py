@@ -101,7 +101,7 @@ def test_a_wake_a_whole_period_late_skips_the_periods_slept_through(monkeypatch)
     assert plant.skipped_periods == 1 and plant.deadline_misses == 0
     assert 12 not in plant.sent and 13 in plant.sent
     assert plant.advanced == list(range(20))             # the physics kept real time
-    assert [(k, n) for k, n, _w, _l in plant.skips] == [(12, 1)]
+    assert [s[:2] for s in plant.skips] == [(12, 1)]
 
 
 def test_an_unanswered_period_is_a_miss_and_the_run_ins_are_counted_apart(monkeypatch):

@@ -39,6 +39,7 @@ from contextlib import contextmanager
 
 import numpy as np
 
+from mrhil.rig.bench_floor import concurrent_floor, with_floor_stall
 from mrhil.rig.bench_rt import burn_steps, sleep_lateness_ns, work_lateness_ns
 from mrhil.rig.loop import run_loop
 from mrhil.service import realtime as srt
@@ -236,7 +237,7 @@ def miss_causes(plant, period_s: float) -> dict:
     thread holding the GIL, did not run), else ``not_answered`` (the plant on time, the
     answers not on the bus by the deadline)."""
     out = {"plant_sent_late": 0, "held_up": 0, "not_answered": 0}
-    for _k, _n, sent_late_ns, back_late_ns in plant.misses:
+    for _k, _n, sent_late_ns, back_late_ns, _at in plant.misses:
         if sent_late_ns >= period_s * 1e9 / 4:
             out["plant_sent_late"] += 1
         elif back_late_ns >= 300_000:
@@ -260,6 +261,17 @@ def cpu_per_period(run, periods: int, lockstep_step_us: float) -> dict:
             "ratio_to_lockstep": None if both is None else round(both / lockstep_step_us, 2)}
 
 
+def concurrent_summary(during: dict, plant, period_ns: int) -> dict:
+    """``sleep_floor_concurrent``: the floor process's figures over the loop's run and how many
+    of the loop's lost periods came with one of its stalls (``bench_floor.with_floor_stall``)."""
+    if "stalls_ns" not in during:
+        return {"refused": during.get("refused", "no floor")}
+    losses = [m[4] for m in plant.misses] + [s[4] for s in plant.skips for _ in range(s[1])]
+    return {"periods": during["periods"], "late_periods": during["late_periods"],
+            "late_half_periods": during["late_half_periods"],
+            "lost_with_floor_stall": with_floor_stall(losses, during["stalls_ns"], period_ns)}
+
+
 def run_realtime(hil, strategy, duration_s) -> dict:
     """The real-time loop, with the bare sleep loop for half its duration just before and
     just after it (the same run's floor, on the plant thread's footing)."""
@@ -269,7 +281,8 @@ def run_realtime(hil, strategy, duration_s) -> dict:
     steps = burn_steps(work_us)
     work = [work_floor(hil, duration_s / 4, steps)]
     floor = [sleep_floor(hil, duration_s / 2)]
-    run, (lat, unanswered), gcw, wall = _timed_run(hil, strategy, duration_s, "realtime")
+    with concurrent_floor(hil, duration_s + 1.0) as during:
+        run, (lat, unanswered), gcw, wall = _timed_run(hil, strategy, duration_s, "realtime")
     floor.append(sleep_floor(hil, duration_s / 2))
     work.append(work_floor(hil, duration_s / 4, steps))
     work_late = sum(w["late_periods"] for w in work)
@@ -279,6 +292,7 @@ def run_realtime(hil, strategy, duration_s) -> dict:
     floor_late = sum(f["late_periods"] for f in floor)
     floor_n = sum(f["periods"] for f in floor)
     lost = plant.deadline_misses + plant.skipped_periods
+    period_ns = round(hil.system.control.period_s * 1e9)
     counted = plant.n_steps - plant.run_in_periods
     return {"duration_s": duration_s, "steps": plant.n_steps, "periods_counted": counted,
             "wall_s": round(wall, 3),
@@ -287,6 +301,7 @@ def run_realtime(hil, strategy, duration_s) -> dict:
                                      "late_periods": floor_late, "periods": floor_n,
                                      "late_half_periods": sum(f["late_half_periods"]
                                                               for f in floor)},
+            "sleep_floor_concurrent": concurrent_summary(during, run.plant, period_ns),
             "work_floor_same_run": {"work_us": round(work_us, 1), "burn_steps": steps,
                                     "before": work[0], "after": work[1],
                                     "late_periods": work_late, "periods": work_n},
@@ -301,7 +316,7 @@ def run_realtime(hil, strategy, duration_s) -> dict:
             "guard_early": {c: g.get("early", 0) for c, g in st.get("guards", {}).items()},
             "skipped_periods": plant.skipped_periods,
             # the wakes that skipped periods (a whole period late or more), ms, the longest 20
-            "skipped_wakes_late_ms": sorted(round(w / 1e6, 2) for _k, _n, w, _l in plant.skips)[-20:],
+            "skipped_wakes_late_ms": sorted(round(w / 1e6, 2) for _k, _n, w, _l, _at in plant.skips)[-20:],
             "run_in_lost": plant.run_in_lost,
             "rephased_periods": len(plant.shifts),
             "schedule_shift_ms": round(plant.schedule_shift_ns / 1e6, 3),
@@ -327,6 +342,11 @@ def goals(res: dict) -> dict:
         # periods in the same run, per period (the run-in apart: ``periods_counted``)
         "lost_periods_within_sleep_floor": None if rt is None else
         rate(rt["lost_periods"], counted) <= rate(floor["late_periods"], floor["periods"]),
+        # the same comparison with the floor that ran during the loop (bench_floor.py)
+        "lost_periods_within_concurrent_floor": None if rt is None or
+        "late_periods" not in rt.get("sleep_floor_concurrent", {}) else
+        rate(rt["lost_periods"], counted) <= rate(rt["sleep_floor_concurrent"]["late_periods"],
+                                                  rt["sleep_floor_concurrent"]["periods"]),
         # not the issue's goal, what explains it: the same floor with the loop's own work per
         # period (the lockstep loop's time per step) after each wake
         "lost_periods_within_work_floor": None if rt is None else

@@ -144,9 +144,9 @@ class PlantSim:
         self.sent_at: dict[int, float] = {}
         self.latency_us = self._latency_store()
         self.deadline_misses = 0
-        self.misses: list[tuple[int, int, int, int]] = []   # realtime: plant_clock.note_miss
+        self.misses: list[tuple[int, int, int, int, int]] = []   # realtime: plant_clock.note_miss
         self.skipped_periods = 0       # realtime: periods this plant itself was too late to send
-        self.skips: list[tuple[int, int, int, int]] = []   # realtime: plant_clock.note_skip
+        self.skips: list[tuple[int, int, int, int, int]] = []   # realtime: plant_clock.note_skip
         self.shifts: list[tuple[int, int, int]] = []      # realtime: plant_clock.note_shift
         self.schedule_shift_ns = 0     # realtime: how far the schedule moved (late sends)
         self.run_in_lost = 0           # realtime: periods lost in the run-in (plant_clock)

@@ -170,10 +170,11 @@ RUN_IN_S = 0.1
 
 def note_miss(plant, k: int, unanswered: int, sent_late_ns: int, back_late_ns: int) -> None:
     """One missed period in ``plant.misses``: (period, corners unanswered, how late after t_k
-    the frames were sent, how late after the deadline the wait for the answers came back; ns).
+    the frames were sent, how late after the deadline the wait for the answers came back, when
+    it was noted on the monotonic clock; ns).
     mrhil/rig/bench_loop.py attributes them (``miss_causes``)."""
     if len(plant.misses) < MAX_MISSES_NOTED:
-        plant.misses.append((k, unanswered, sent_late_ns, back_late_ns))
+        plant.misses.append((k, unanswered, sent_late_ns, back_late_ns, time.monotonic_ns()))
 
 
 def note_shift(plant, k: int, wake_late_ns: int, late_ns: int) -> None:
@@ -187,10 +188,10 @@ def note_shift(plant, k: int, wake_late_ns: int, late_ns: int) -> None:
 
 def note_skip(plant, k: int, n: int, wake_late_ns: int, late_ns: int) -> None:
     """``n`` skipped periods from ``k`` in ``plant.skips``: (period, periods, how late after
-    t_k the plant woke, how late it was when it decided; ns). mrhil/rig/bench_loop.py
+    t_k the plant woke, how late it was when it decided, when it was noted; ns). mrhil/rig/bench_loop.py
     attributes them (``skip_causes``)."""
     if len(plant.skips) < MAX_MISSES_NOTED:
-        plant.skips.append((k, n, wake_late_ns, late_ns))
+        plant.skips.append((k, n, wake_late_ns, late_ns, time.monotonic_ns()))
 
 
 @contextmanager
