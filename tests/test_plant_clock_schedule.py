@@ -31,7 +31,8 @@ class AnsweringPort:
 
 
 class FakePlant:
-    def __init__(self, n_steps: int, silent: set[int]):
+    def __init__(self, n_steps: int, silent: set[int], stall_in_send_s: dict | None = None):
+        self.stall_in_send_s = stall_in_send_s or {}
         self.dt = PERIOD_S
         self.port = AnsweringPort()
         self.n_steps = n_steps
@@ -53,6 +54,7 @@ class FakePlant:
 
     def transmit(self, k):
         self.sent.append(k)
+        time.sleep(self.stall_in_send_s.get(k, 0.0))     # held up between two corners' frames
         if k not in self.silent:
             self.port.queue += [SimpleNamespace(corner=c, timestamp=time.time())
                                 for c in self.corners]
@@ -64,7 +66,7 @@ class FakePlant:
         self.advanced.append(k)
 
 
-def run(monkeypatch, n_steps, late_s: dict[int, float], silent=(), run_in_s=0.05):
+def run(monkeypatch, n_steps, late_s: dict[int, float], silent=(), run_in_s=0.05, stall=None):
     """``late_s``: the i-th wake-up comes that much after its deadline (i counts the wakes)."""
     calls = []
     deadlines = []
@@ -78,7 +80,7 @@ def run(monkeypatch, n_steps, late_s: dict[int, float], silent=(), run_in_s=0.05
 
     monkeypatch.setattr(plant_clock.rt, "sleep_until", sleep_until)
     monkeypatch.setattr(plant_clock, "RUN_IN_S", run_in_s)
-    plant = FakePlant(n_steps, set(silent))
+    plant = FakePlant(n_steps, set(silent), stall)
     plant_clock.run(plant)
     return plant, deadlines
 
@@ -94,6 +96,14 @@ def test_a_period_sent_late_but_within_the_period_moves_the_schedule_and_loses_n
     # the later deadlines moved by the shift: a period after the late send, not before
     assert deadlines[11] - deadlines[10] == pytest.approx(PERIOD_S * 1e9 + shift_ns, abs=1e3)
     assert plant.schedule_shift_ns >= shift_ns
+
+
+def test_a_plant_held_up_while_it_sends_moves_the_schedule_to_its_last_frame(monkeypatch):
+    plant, deadlines = run(monkeypatch, 20, {}, stall={8: 0.6 * PERIOD_S})
+    assert plant.deadline_misses == 0 and plant.skipped_periods == 0
+    (k, _wake_ns, shift_ns), = [s for s in plant.shifts if s[0] == 8]
+    assert shift_ns >= 0.6 * PERIOD_S * 1e9
+    assert deadlines[9] - deadlines[8] == pytest.approx(PERIOD_S * 1e9 + shift_ns, abs=1e3)
 
 
 def test_a_wake_a_whole_period_late_skips_the_periods_slept_through(monkeypatch):

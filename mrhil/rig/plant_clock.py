@@ -19,7 +19,7 @@ woke a whole period late or more (the machine held it up) is skipped: the physic
 the last command, no frame is sent (``skipped_periods``); the bare sleep loop, the floor of
 mrhil/rig/bench_loop.py, counts the same wakes as late. A period it could send in only
 ``REPHASE_PERIODS`` late or more, but less than a whole period, is sent late and the schedule
-moves with it (``schedule_shift_ns``): the service's second-sender guard takes a frame more than
+moves with it (``schedule_shift_ns``; so does one whose sending was held up that long): the service's second-sender guard takes a frame more than
 half a period late as the sensor's new slot, so the next frame a period after it is used,
 where on the old schedule it would come "early" and go unanswered. The plant's time then runs
 behind the wall clock by the total shift (milliseconds in a minute on the rig's VM). The first
@@ -141,6 +141,12 @@ def run(plant) -> None:
         plant._k = k
         plant.transmit(prepared if prepared is not None else plant.prepare_sensors(k))
         sent_late = mono() - t_k
+        if sent_late >= rephase:
+            # the plant was held up while it sent (between two corners' frames): the guard
+            # takes the late ones' arrival as their slot, so the schedule moves to the last
+            note_shift(plant, k, late, sent_late)
+            t0 += sent_late
+            t_k += sent_late
         waiting = set(plant.corners)
         collect(plant, arrivals, waiting, (t_k + period) / 1e9 + to_perf, block=True)
         back_late = mono() - t_k - period       # > 0: the wait came back after the deadline
