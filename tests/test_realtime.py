@@ -17,8 +17,21 @@ def test_setup_reports_granted_or_refused_and_never_raises():
     g = rt.setup(priority=None, lock_memory=False)
     assert g.timer_slack_ns == 1 or "timer_slack" in g.refused
     assert g.sched_fifo_priority is None and not g.mlockall
-    assert set(g.as_dict()) >= {"clock_nanosleep_abstime", "refused", "cpus"}
+    assert set(g.as_dict()) >= {"clock_nanosleep_abstime", "refused", "cpus", "thp_disabled"}
     rt.release(g)
+
+
+def test_setup_turns_transparent_huge_pages_off_for_the_process_and_keeps_them_off():
+    """khugepaged's collapses and huge-page faults stall every thread of a process: the
+    real-time set-up turns THP off for it (the kernel's own flag, read back), release keeps it."""
+    g = rt.setup(priority=None, lock_memory=False)
+    if rt._LIBC is None:
+        assert not g.thp_disabled
+        return
+    assert g.thp_disabled == ("thp_disable" not in g.refused)
+    assert rt._LIBC.prctl(rt.PR_GET_THP_DISABLE, 0, 0, 0, 0) == int(g.thp_disabled)
+    rt.release(g)
+    assert rt._LIBC.prctl(rt.PR_GET_THP_DISABLE, 0, 0, 0, 0) == int(g.thp_disabled)
 
 
 def test_sleep_until_is_absolute():

@@ -19,9 +19,10 @@ woke a whole period late or more (the machine held it up) is skipped: the physic
 the last command, no frame is sent (``skipped_periods``); the bare sleep loop, the floor of
 mrhil/rig/bench_loop.py, counts the same wakes as late. A period it could send in only
 ``REPHASE_PERIODS`` late or more, but less than a whole period, is sent late and the schedule
-moves with it (``schedule_shift_ns``; so does one whose sending was held up that long): the service's second-sender guard takes a frame more than
-half a period late as the sensor's new slot, so the next frame a period after it is used,
-where on the old schedule it would come "early" and go unanswered. The plant's time then runs
+moves with it (``schedule_shift_ns``; so does one whose sending was held up that long): the
+service's second-sender guard takes a frame more than half a period late as the sensor's new
+slot, so the next frame a period after it is used, where on the old schedule it would come
+"early" and go unanswered. The plant's time then runs
 behind the wall clock by the total shift (milliseconds in a minute on the rig's VM). The first
 ``RUN_IN_S`` of a run are its run-in, counted apart (``run_in_lost``). Each miss, skip and shift
 is noted (:func:`note_miss`, :func:`note_skip`, :func:`note_shift`) for mrhil/rig/bench_loop.py.

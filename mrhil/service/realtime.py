@@ -8,7 +8,13 @@ service without privileges still runs, and says so in its start-up log):
 * ``SCHED_FIFO`` at ``priority`` (needs CAP_SYS_NICE or an rtprio limit);
 * ``mlockall(MCL_CURRENT | MCL_FUTURE)`` (no page faults in the loop; needs CAP_IPC_LOCK or a
   memlock limit);
-* CPU affinity (``cpus``), if asked for.
+* CPU affinity (``cpus``), if asked for;
+* transparent huge pages off for the process (``prctl(PR_SET_THP_DISABLE)``, kept after
+  :func:`release`): with THP, khugepaged collapses a process's pages into huge pages in the
+  background, holding its memory map's lock while it copies, and a fault in a huge-page region
+  may compact memory first; either stalls every thread of the process that touches its memory
+  map (numpy asks for huge pages on arrays of 4 MiB and more). On the rig's VM 25 huge-page
+  faults and 2 collapses came in one 20 s loop; none with it off.
 
 :func:`sleep_until` waits for an ABSOLUTE deadline on CLOCK_MONOTONIC: ``clock_nanosleep``
 with ``TIMER_ABSTIME`` through ctypes (Python has no binding), else ``time.sleep`` of the rest
@@ -30,6 +36,7 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 PR_SET_TIMERSLACK = 29
+PR_SET_THP_DISABLE, PR_GET_THP_DISABLE = 41, 42
 MCL_CURRENT, MCL_FUTURE = 1, 2
 CLOCK_MONOTONIC, TIMER_ABSTIME = 1, 1
 
@@ -59,6 +66,7 @@ class Granted:
     cpus: list[int] | None = None
     refused: dict[str, str] = field(default_factory=dict)
     cpus_before: list[int] | None = None     # the affinity before ``cpus`` (release: back)
+    thp_disabled: bool = False               # transparent huge pages off for the process
 
     @property
     def wire_bits(self) -> int:
@@ -86,6 +94,10 @@ def setup(priority: int | None = 50, cpus: list[int] | None = None,
             g.timer_slack_ns = 1
         else:
             g.refused["timer_slack"] = os.strerror(ctypes.get_errno())
+        if _LIBC.prctl(PR_SET_THP_DISABLE, ctypes.c_ulong(1), 0, 0, 0) == 0:
+            g.thp_disabled = True
+        else:
+            g.refused["thp_disable"] = os.strerror(ctypes.get_errno())
     if cpus:
         try:
             before = sorted(os.sched_getaffinity(0))
