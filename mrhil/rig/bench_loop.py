@@ -11,7 +11,9 @@ Three measurements, one corner at the 1 kHz control rate (configs/hil_virtual.ya
   (periods the plant thread itself was held up past, so sent no frame) and latency;
   ``os_wakeup_late_us``: a bare 1 ms sleep loop's lateness just before, the machine's own jitter;
   ``sleep_floor_same_run``: the bare sleep loop on the plant thread's footing for half the
-  duration just before and just after (the issue's floor); ``work_floor_same_run``: the same
+  duration just before and just after (the issue's floor); ``sleep_floor_concurrent``: the
+  same bare loop as its own process *during* the loop, each lost period matched to its stalls
+  (mrhil/rig/bench_floor.py); ``work_floor_same_run``: the same
   loop with the loop's own work per period (a 1 s lockstep run's time per step, as calibrated
   arithmetic) after each wake, a quarter of the duration before and after: the periods in
   which the machine did not give a loop that much CPU in time;
