@@ -38,12 +38,16 @@ def _minor_faults_writing(a: np.ndarray) -> int:
 
 
 def test_touched_zeros_takes_its_pages_up_front_where_np_zeros_faults_them_in_the_loop():
-    n = 8 << 20 >> 3                    # 8 MiB of float64: 2048 pages
+    # 64 MiB: above glibc's largest dynamic mmap threshold (32 MiB), so np.zeros (calloc) gets
+    # fresh pages from the kernel however warm the process's heap is; at least 32 faults
+    # (one per 2 MiB huge page, where huge pages are on), 16384 with 4 KiB pages
+    n = 64 << 20 >> 3
     lazy = np.zeros(n)
-    assert _minor_faults_writing(lazy) >= 256      # calloc: mapped on first write
+    assert _minor_faults_writing(lazy) >= 32       # calloc: mapped on first write
+    del lazy
     ready = touched_zeros(n)
     assert ready.shape == (n,) and not ready.any()
-    assert _minor_faults_writing(ready) <= 16
+    assert _minor_faults_writing(ready) <= 4
     assert touched_zeros((3, 4), np.int64).dtype == np.int64
 
 
