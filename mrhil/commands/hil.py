@@ -161,8 +161,10 @@ def cmd_hil(args) -> int:
                                                            "returncode") if k in run.controller}}
         print(f"{sc.strategy}: latency p50 {loop_stats['latency_us']['p50']} us, "
               f"p99 {loop_stats['latency_us']['p99']} us, deadline misses "
-              f"{loop_stats['deadline_misses']}, lockstep timeouts {loop_stats['lockstep_timeouts']}",
-              flush=True)
+              f"{loop_stats['deadline_misses']}, lockstep timeouts {loop_stats['lockstep_timeouts']}"
+              + (f", skipped periods {loop_stats['skipped_periods']} (run-in lost "
+                 f"{loop_stats['run_in_lost']}), schedule shift {loop_stats['schedule_shift_ms']} ms"
+                 if args.clock == "realtime" else ""), flush=True)
     extra = {"loop": loop, "clock": args.clock, "interface": hil.can.interface}
     if specs:
         extra["faults"] = faults
