@@ -22,10 +22,10 @@ mrhil/rig/bench_loop.py, counts the same wakes as late. A period it could send i
 moves with it (``schedule_shift_ns``; so does one whose sending was held up that long): the
 service's second-sender guard takes a frame more than half a period late as the sensor's new
 slot, so the next frame a period after it is used, where on the old schedule it would come
-"early" and go unanswered. The plant's time then runs
-behind the wall clock by the total shift (milliseconds in a minute on the rig's VM). The first
-``RUN_IN_S`` of a run are its run-in, counted apart (``run_in_lost``). Each miss, skip and shift
-is noted (:func:`note_miss`, :func:`note_skip`, :func:`note_shift`) for mrhil/rig/bench_loop.py.
+"early" and go unanswered. The plant's time then runs behind the wall clock by the total shift
+(milliseconds in a minute on the rig's VM). The first ``RUN_IN_S`` of a run are its run-in,
+counted apart (``run_in_lost``). Each miss, skip and shift is noted (:func:`note_miss`,
+:func:`note_skip`, :func:`note_shift`) for mrhil/rig/bench_loop.py.
 """
 
 from __future__ import annotations
@@ -129,22 +129,16 @@ def run(plant) -> None:
             k += n
             prepared = None
             continue
-        late_now = mono() - t_k
-        if late_now >= rephase:
-            # REPHASE_PERIODS late or more by now (the wake, or the last period's work after a
-            # miss): the service's guard will take this frame's arrival as the sensor's new
-            # slot (a frame more than half a period late: service/guards.py next_slot), so the
-            # schedule moves with it, t_k and every later slot by the lateness; kept, the next
-            # frame would come less than 3/4 period after this one and go unused
-            note_shift(plant, k, late, late_now)
-            t0 += late_now
-            t_k += late_now
         plant._k = k
         plant.transmit(prepared if prepared is not None else plant.prepare_sensors(k))
         sent_late = mono() - t_k
         if sent_late >= rephase:
-            # the plant was held up while it sent (between two corners' frames): the guard
-            # takes the late ones' arrival as their slot, so the schedule moves to the last
+            # the frames went out REPHASE_PERIODS late or more (the wake, the last period's
+            # work after a miss, or a hold-up between two corners' frames): the service's guard
+            # takes a frame more than half a period late as the sensor's new slot
+            # (service/guards.py next_slot), so the schedule moves to the last frame sent, t_k
+            # and every later slot; kept, the next frame would come less than 3/4 period after
+            # this one and go unused
             note_shift(plant, k, late, sent_late)
             t0 += sent_late
             t_k += sent_late
@@ -195,8 +189,9 @@ def note_shift(plant, k: int, wake_late_ns: int, late_ns: int) -> None:
 
 def note_skip(plant, k: int, n: int, wake_late_ns: int, late_ns: int) -> None:
     """``n`` skipped periods from ``k`` in ``plant.skips``: (period, periods, how late after
-    t_k the plant woke, how late it was when it decided, when it was noted; ns). mrhil/rig/bench_loop.py
-    attributes them (``skip_causes``)."""
+    t_k the plant woke, how late it was when it decided, when it was noted; ns).
+    mrhil/rig/bench_loop.py reports the wakes (``skipped_wakes_late_ms``) and matches them to
+    its concurrent floor's stalls."""
     if len(plant.skips) < MAX_MISSES_NOTED:
         plant.skips.append((k, n, wake_late_ns, late_ns, time.monotonic_ns()))
 
