@@ -60,7 +60,7 @@ class Recorder:
     The first ``capacity`` frames go into arrays allocated and touched before the run, so
     recording allocates nothing in the loop: a list of tuples takes new memory every period,
     and on the rig's VM the page faults of that memory stalled the plant's thread by
-    0.5-5 ms and cost it periods (docs/full-vehicle.md, "Page faults in the loop"). Frames
+    0.5-5 ms and cost it periods (docs/ASSUMPTIONS.md, "Page faults in the loop"). Frames
     past ``capacity`` go to a list."""
     STRIDE = 64                      # bytes kept per frame: a CAN FD frame's payload
 

@@ -38,7 +38,7 @@ def touched_zeros(shape, dtype=float) -> np.ndarray:
     takes fresh pages from the kernel that are mapped on their first write: in the loop that
     is a page fault per page, and on a virtual machine a fault the host may take a long time
     to serve (on the rig's VM, bursts of them stalled the loop by 0.5-5 ms:
-    docs/full-vehicle.md, "Page faults in the loop")."""
+    docs/ASSUMPTIONS.md, "Page faults in the loop")."""
     a = np.empty(shape, dtype)
     a.fill(0)
     return a
