@@ -25,21 +25,17 @@ from contextlib import contextmanager
 
 import numpy as np
 
+from mrhil.rig.bench_rt import sleep_lateness_ns
 from mrhil.service import realtime as rt
-from mrhil.service.stats import touched_zeros
 
 
 def _child(seconds: float, period_s: float, priority: int, cpu: int, out: str) -> None:
     rt.setup(priority=priority if priority >= 0 else None, lock_memory=True,
              cpus=[cpu] if cpu >= 0 else None)
-    p = round(period_s * 1e9)
-    late = touched_zeros(int(seconds * 1e9 / p), np.int64)
     print("ready", flush=True)
     t0 = time.monotonic_ns() + 1_000_000
-    for k in range(len(late)):
-        rt.sleep_until(t0 + k * p)
-        late[k] = time.monotonic_ns() - t0 - k * p
-    np.savez(out, t0=t0, period=p, late=late)
+    late = sleep_lateness_ns(seconds, period_s, t0_ns=t0)     # the same bare loop as the floors
+    np.savez(out, t0=t0, period=round(period_s * 1e9), late=late)
 
 
 @contextmanager
@@ -65,7 +61,7 @@ def concurrent_floor(hil, seconds: float):
             res["refused"] = f"the floor process exited with {proc.returncode}"
             return
         with np.load(out) as z:
-            t0, p, late = int(z["t0"]), int(z["period"]), z["late"]
+            t0, p, late = int(z["t0"]), int(z["period"]), z["late"].astype(np.int64)
         k = np.flatnonzero(late >= p // 2)
         res.update(periods=len(late), late_periods=int((late >= p).sum()),
                    late_half_periods=len(k),

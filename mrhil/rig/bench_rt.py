@@ -243,12 +243,14 @@ def floor_echo(hil, corners, duration_s) -> dict:
             "deadline_misses": sum(1 for v in pairs if v > period * 1e6) + len(sent) - len(lat)}
 
 
-def sleep_lateness_ns(seconds: float, period_s: float, sleep=rt.sleep_until) -> np.ndarray:
+def sleep_lateness_ns(seconds: float, period_s: float, sleep=rt.sleep_until,
+                      t0_ns: int | None = None) -> np.ndarray:
     """The bare loop: ``sleep(t0 + k period)`` (an absolute CLOCK_MONOTONIC deadline in ns)
-    for ``seconds``; how late each wake-up came, ns. The floor of every real-time figure."""
+    for ``seconds``; how late each wake-up came, ns. The floor of every real-time figure.
+    ``t0_ns``: the first deadline (default 1 ms from now)."""
     p = round(period_s * 1e9)
     late = np.empty(int(seconds * 1e9 / p))
-    t0 = time.monotonic_ns() + 1_000_000
+    t0 = time.monotonic_ns() + 1_000_000 if t0_ns is None else t0_ns
     for k in range(len(late)):
         sleep(t0 + k * p)
         late[k] = time.monotonic_ns() - t0 - k * p
